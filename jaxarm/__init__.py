@@ -43,6 +43,7 @@ from jaxarm.sim import (
     SimState,
     acceleration,
     init_state,
+    batched_rollout,
     rollout,
     rollout_closed_loop,
     step,
@@ -61,7 +62,7 @@ __all__ = [
     "coriolis_matrix", "coriolis_force", "gravity_vector", "friction_torque", "bias_force",
     "inverse_dynamics", "forward_dynamics",
     "SimState", "INTEGRATORS", "DYNAMICS", "FAST_MATH", "init_state", "acceleration", "step",
-    "rollout", "rollout_closed_loop", "controllers", "to_mjcf",
+    "rollout", "batched_rollout", "rollout_closed_loop", "controllers", "to_mjcf",
     "batch_mesh", "shard_batch", "sharded_rollout",
 ]
 

@@ -25,6 +25,8 @@ from automatic differentiation of the kinematics and the kinetic energy:
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -34,9 +36,44 @@ __all__ = ["mass_matrix", "gravity_vector", "coriolis_force", "bias_force", "dyn
            "forward_dynamics", "cholesky_solve"]
 
 
+_HALF_PI = 1.5707963267948966
+# Taylor coefficients of sin and cos on [-pi/4, pi/4]: the truncation error of the float64
+# series (to r^15 / r^16) is below (pi/4)^17 / 17! = 4.7e-17; float32 keeps the first four terms
+# (error (pi/4)^9 / 9! = 3.1e-7, about 2.6 float32 ulps at 1).
+_SIN_TAYLOR = tuple((-1) ** k / float(math.factorial(2 * k + 1)) for k in range(8))
+_COS_TAYLOR = tuple((-1) ** k / float(math.factorial(2 * k)) for k in range(9))
+
+
+def _horner(coefficients, r2):
+    total = coefficients[-1]
+    for c in reversed(coefficients[:-1]):
+        total = total * r2 + c
+    return total
+
+
 @jax.custom_jvp
 def _sincos(x):
-    return jnp.sin(x), jnp.cos(x)
+    """(sin x, cos x) from one range reduction and two polynomials.
+
+    XLA:CPU lowers ``jnp.sin``/``jnp.cos`` to scalar library calls that LLVM cannot vectorise
+    and that XLA recomputes in every fusion consuming them; this is plain arithmetic, so it
+    vectorises. Reduction ``x = k pi/2 + r`` with ``|r| <= pi/4`` and the quadrant from ``k mod 4``
+    (Cody & Waite 1980, ch. 8). The absolute error of ``r`` grows as ``|k|`` times the rounding of
+    pi/2 (6e-17 in float64, 4e-8 in float32), i.e. it stays at round-off for joint angles.
+    """
+    k = jnp.round(x * (1.0 / _HALF_PI))
+    r = x - k * _HALF_PI
+    r2 = r * r
+    terms = 8 if jnp.finfo(x.dtype).bits > 32 else 4
+    s = r * _horner(_SIN_TAYLOR[:terms], r2)
+    c = _horner(_COS_TAYLOR[:terms + 1], r2)
+    quadrant = k - 4.0 * jnp.floor(k * 0.25)  # 0, 1, 2, 3
+    odd = (quadrant == 1.0) | (quadrant == 3.0)
+    sin_x = jnp.where(odd, c, s)
+    cos_x = jnp.where(odd, s, c)
+    sin_x = jnp.where(quadrant >= 2.0, -sin_x, sin_x)
+    cos_x = jnp.where((quadrant == 1.0) | (quadrant == 2.0), -cos_x, cos_x)
+    return sin_x, cos_x
 
 
 @_sincos.defjvp

@@ -22,6 +22,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import time
 from pathlib import Path
 
@@ -59,13 +60,15 @@ def bench_jax(robot, dtype, integrator, batch, steps, dt, repeats, fast_math):
     q0 = jnp.asarray(jaxarm.sample_configurations(robot, batch, seed=0), dtype=dtype)
     state = sim.init_state(robot, q0)
     taus = jnp.zeros((steps, batch, robot.dof), dtype)
-    run = jax.vmap(lambda s, u: sim.rollout(robot, s, u, dt, integrator=integrator, dynamics=_DYNAMICS)[0], in_axes=(0, 1))
+    run = lambda s, u: sim.batched_rollout(robot, s, u, dt, integrator=integrator, dynamics=_DYNAMICS,
+                                           keep_trajectory=False)[0]
     options = sim.FAST_MATH if fast_math else None
     t0 = time.perf_counter()
     compiled = jax.jit(run, compiler_options=options).lower(state, taus).compile()
     compile_s = time.perf_counter() - t0
     # XLA counts a while-loop body once, so take flops from one vmapped step, not the scan.
-    one_step = jax.vmap(lambda s, u: sim.step(robot, s, u, dt, integrator=integrator, dynamics=_DYNAMICS))
+    one_step = lambda s, u: sim.batched_rollout(robot, s, u[None], dt, integrator=integrator, dynamics=_DYNAMICS,
+                                                keep_trajectory=False)[0]
     cost = jax.jit(one_step, compiler_options=options).lower(state, taus[0]).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, (list, tuple)) else cost
     flops = float(cost.get("flops", float("nan"))) * steps if cost else float("nan")
@@ -76,12 +79,19 @@ def bench_jax(robot, dtype, integrator, batch, steps, dt, repeats, fast_math):
                 flops_per_step=flops / (batch * steps), diverged=int(out.diverged.sum()))
 
 
-def bench_mujoco(robot, integrator, batch, steps, dt, repeats, nthread):
+def _mjcf(robot, integrator, dt, constraints):
+    """The exported MJCF; ``constraints=False`` drops joint ranges and ``frictionloss``, which MuJoCo
+    treats as constraints solved iteratively (3-4x slower on this arm): the unconstrained model
+    is the conservative anchor, the full one does the physics jaxarm does (limits, friction)."""
+    xml = to_mjcf(robot, timestep=dt, integrator=MJ_INTEGRATOR[integrator], mass_floor=1e-9, inertia_floor=1e-9)
+    return xml if constraints else re.sub(r' (frictionloss|range)="[^"]*"', "", xml)
+
+
+def bench_mujoco(robot, integrator, batch, steps, dt, repeats, nthread, constraints=False):
     import mujoco
     from mujoco import rollout
 
-    model = mujoco.MjModel.from_xml_string(
-        to_mjcf(robot, timestep=dt, integrator=MJ_INTEGRATOR[integrator], mass_floor=1e-9, inertia_floor=1e-9))
+    model = mujoco.MjModel.from_xml_string(_mjcf(robot, integrator, dt, constraints))
     datas = [mujoco.MjData(model) for _ in range(nthread)]
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state0 = np.zeros((batch, mujoco.mj_stateSize(model, spec)))
@@ -103,8 +113,7 @@ def bench_mjx(robot, integrator, batch, steps, dt, repeats):
         from mujoco import mjx
     except ImportError:
         return None
-    model = mujoco.MjModel.from_xml_string(
-        to_mjcf(robot, timestep=dt, integrator=MJ_INTEGRATOR[integrator], mass_floor=1e-9, inertia_floor=1e-9))
+    model = mujoco.MjModel.from_xml_string(_mjcf(robot, integrator, dt, constraints=False))
     mx = mjx.put_model(model)
     q0 = jnp.asarray(jaxarm.sample_configurations(robot, batch, seed=0))
     data = jax.vmap(lambda q: mjx.make_data(mx).replace(qpos=q))(q0)
@@ -157,15 +166,20 @@ def _table(rows, meta):
              f"{meta['steps']} steps per call, dt {meta['dt']} s, best of {meta['repeats']}; "
              f"fast math {'on' if meta['fast_math'] else 'off'}; matmul peak {meta['matmul_gflops']:.1f} GFLOP/s.",
              "",
-             "| model | dtype | integrator | batch | jaxarm steps/s | MuJoCo steps/s | x MuJoCo | MJX steps/s | x MJX "
-             "| compile s | flops/step | GFLOP/s |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "MuJoCo = `mujoco.rollout` on the exported MJCF without joint ranges and frictionloss (its fastest "
+             "form; the ratio uses it); MuJoCo+c = the same with them (constraint solver), the physics jaxarm "
+             "runs. MJX = `mujoco.mjx` (jit, vmap, scan) on the unconstrained model.",
+             "",
+             "| model | dtype | integrator | batch | jaxarm steps/s | MuJoCo steps/s | x MuJoCo | MuJoCo+c steps/s "
+             "| x MuJoCo+c | MJX steps/s | x MJX | compile s | flops/step | GFLOP/s |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         mj, mjx_ = r.get("mujoco_steps_per_s"), r.get("mjx_steps_per_s")
         gflops = r["steps_per_s"] * r["flops_per_step"] / 1e9
         lines.append(
             f"| {r['model']} | {r['dtype']} | {r['integrator']} | {r['batch']} | {r['steps_per_s']:.3g} | "
             f"{mj:.3g} | {r['steps_per_s'] / mj:.2f} | "
+            f"{r['mujoco_constrained_steps_per_s']:.3g} | {r['steps_per_s'] / r['mujoco_constrained_steps_per_s']:.2f} | "
             + (f"{mjx_:.3g} | {r['steps_per_s'] / mjx_:.2f}" if mjx_ else "n/a | n/a")
             + f" | {r['compile_s']:.1f} | {r['flops_per_step']:.0f} | {gflops:.1f} |")
     lines += ["", "Per-call latency at batch 1 (median): "
@@ -228,12 +242,15 @@ def main(argv=None):
         for integrator in args.integrators:
             for batch in args.batches:
                 mj = bench_mujoco(robot, integrator, batch, args.steps, args.dt, args.repeats, nthread)
+                mj_full = bench_mujoco(robot, integrator, batch, args.steps, args.dt, args.repeats, nthread,
+                                       constraints=True)
                 mjx_ = bench_mjx(robot, integrator, batch, args.steps, args.dt, args.repeats)
                 for dtype in args.dtypes:
                     r = bench_jax(robot, jnp.dtype(dtype), integrator, batch, args.steps, args.dt, args.repeats,
                                   fast_math)
                     r.update(model=name, dtype=dtype, integrator=integrator, batch=batch,
                              mujoco_steps_per_s=mj["steps_per_s"],
+                             mujoco_constrained_steps_per_s=mj_full["steps_per_s"],
                              mjx_steps_per_s=mjx_["steps_per_s"] if mjx_ else None)
                     rows.append(r)
                     print(f"{name} {dtype} {integrator} batch {batch}: {r['steps_per_s']:.3g} steps/s "

@@ -28,6 +28,7 @@ and ``"rk4"`` (classical Runge-Kutta 4 on ``(q, qd)``); Hairer, Lubich & Wanner,
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -37,7 +38,8 @@ from jaxarm import _fast
 from jaxarm.dynamics import bias_force, friction_torque, mass_matrix, require_nonsingular
 from jaxarm.robot import Robot
 
-__all__ = ["SimState", "init_state", "acceleration", "step", "rollout", "rollout_closed_loop", "INTEGRATORS"]
+__all__ = ["SimState", "init_state", "acceleration", "step", "rollout", "batched_rollout", "rollout_closed_loop",
+           "INTEGRATORS"]
 
 INTEGRATORS = ("semi_implicit_euler", "rk4")
 DYNAMICS = ("fast", "reference")
@@ -152,9 +154,10 @@ _RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)
 
 
-def _rk4(accel, q, qd, h):
-    """Classical RK4; the four stages run in a ``lax.scan`` so ``accel`` is compiled once
-    (unrolled, the four copies of the AD-generated dynamics quadrupled compile time)."""
+def _rk4(accel, q, qd, h, unroll=False):
+    """Classical RK4. With the reference dynamics the four stages run in a ``lax.scan`` so
+    ``accel`` is compiled once (unrolled, the four copies of the AD-generated dynamics quadrupled
+    compile time); the fast path is small enough to unroll, which lets XLA fuse across stages."""
     nodes = jnp.asarray(_RK4_NODES, dtype=q.dtype)
     weights = jnp.asarray(_RK4_WEIGHTS, dtype=q.dtype)
 
@@ -166,8 +169,21 @@ def _rk4(accel, q, qd, h):
         return (kq, kv, sum_q + weight * kq, sum_v + weight * kv), None
 
     zeros = jnp.zeros_like(q)
-    (_, _, sum_q, sum_v), _ = jax.lax.scan(stage, (zeros, zeros, zeros, zeros), jnp.stack([nodes, weights], axis=1))
+    (_, _, sum_q, sum_v), _ = jax.lax.scan(stage, (zeros, zeros, zeros, zeros), jnp.stack([nodes, weights], axis=1),
+                                           unroll=unroll)
     return q + h * sum_q, qd + h * sum_v
+
+
+def _rk4_unrolled(accel, q, qd, h):
+    k1q, k1v = qd, accel(q, qd)
+    k2q = qd + (0.5 * h) * k1v
+    k2v = accel(q + (0.5 * h) * k1q, k2q)
+    k3q = qd + (0.5 * h) * k2v
+    k3v = accel(q + (0.5 * h) * k2q, k3q)
+    k4q = qd + h * k3v
+    k4v = accel(q + h * k3q, k4q)
+    return (q + (h / 6.0) * (k1q + 2.0 * (k2q + k3q) + k4q),
+            qd + (h / 6.0) * (k1v + 2.0 * (k2v + k3v) + k4v))
 
 
 _STEPPERS = {"semi_implicit_euler": _semi_implicit_euler, "rk4": _rk4}
@@ -197,6 +213,8 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
     if not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"step: substeps={substeps!r}; expected a positive int")
     stepper = _STEPPERS[integrator]
+    if integrator == "rk4" and dynamics == "fast":
+        stepper = _rk4_unrolled
     accel = lambda q_, qd_: acceleration(robot, q_, qd_, tau, limit_frequency=limit_frequency,
                                          limit_damping_ratio=limit_damping_ratio, dynamics=dynamics)
     h = dt / substeps
@@ -234,6 +252,52 @@ def rollout(robot: Robot, state: SimState, taus: jax.Array, dt: float, **step_op
         return s_next, s_next
 
     return jax.lax.scan(body, state, taus)
+
+
+def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, *, robot_axis: int | None = None,
+                    keep_trajectory: bool = True, **step_options):
+    """Open-loop rollout of a batch of arms; equals ``jax.vmap(rollout, in_axes=(robot_axis, 0, 1))``.
+
+    Inside the scan the state is held batch-last, ``(n, B)``, so that joint ``j`` of every arm is
+    one contiguous row: with the fast dynamics every operation is then a unit-stride elementwise
+    op over the batch that LLVM vectorises (batch-first, ``(B, n)``, makes each of them a stride-n
+    gather). Inputs and outputs keep the usual batch-first layout; the transposes happen once per
+    call, not per step.
+
+    Args:
+        robot: the model; with ``robot_axis=0`` its array fields carry a leading (B,) axis (one
+            parameter set per arm).
+        states: ``SimState`` with q, qd (B, n), t and diverged (B,).
+        taus: (T, B, n) efforts, one (B, n) slab per step [N m | N].
+        dt: step length [s].
+        keep_trajectory: return the (B, T, ...) trajectory; ``False`` returns ``None`` in its place
+            (saves memory when only the final state matters).
+        **step_options: passed to ``step`` (integrator, substeps, limits, dynamics).
+
+    Returns:
+        (final_states, trajectory) with trajectory q, qd (B, T, n) and t, diverged (B, T), as from
+        ``jax.vmap(rollout)``.
+    """
+    if states.q.ndim != 2 or states.q.shape[1] != robot.dof:
+        raise ValueError(f"batched_rollout: states.q has shape {states.q.shape}; expected (B, {robot.dof})")
+    batch = states.q.shape[0]
+    if taus.ndim != 3 or taus.shape[1:] != (batch, robot.dof):
+        raise ValueError(f"batched_rollout: taus has shape {taus.shape}; expected (T, {batch}, {robot.dof})")
+    batch_last = SimState(q=1, qd=1, t=0, diverged=0)
+    step_all = jax.vmap(lambda r, s, u: step(r, s, u, dt, **step_options),
+                        in_axes=(robot_axis, batch_last, 1), out_axes=batch_last)
+
+    def body(s, tau):
+        s_next = step_all(robot, s, tau)
+        return s_next, (s_next if keep_trajectory else None)
+
+    inner = dataclasses.replace(states, q=states.q.T, qd=states.qd.T)
+    final, trajectory = jax.lax.scan(body, inner, jnp.swapaxes(taus, 1, 2))
+    final = dataclasses.replace(final, q=final.q.T, qd=final.qd.T)
+    if keep_trajectory:
+        trajectory = SimState(q=jnp.transpose(trajectory.q, (2, 0, 1)), qd=jnp.transpose(trajectory.qd, (2, 0, 1)),
+                              t=trajectory.t.T, diverged=trajectory.diverged.T)
+    return final, trajectory
 
 
 def rollout_closed_loop(robot: Robot, state: SimState, controller, references, params, dt: float, *,

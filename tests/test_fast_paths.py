@@ -46,6 +46,20 @@ def test_fast_terms_equal_christoffel_reference(name):
     np.testing.assert_allclose(bias, cqd_ref + g_ref, rtol=0, atol=FAST_TOL, err_msg=f"{name}: C qd + g")
 
 
+@pytest.mark.parametrize("dtype, rel", [(jnp.float64, 4e-16), (jnp.float32, 2e-7)])
+def test_polynomial_sincos_matches_libm(dtype, rel):
+    """The vectorisable sincos equals numpy's sin/cos (float64 libm) to round-off of x itself,
+    across quadrant boundaries and many turns; its derivative is (cos, -sin)."""
+    x = np.concatenate([np.linspace(-60.0, 60.0, 100_001), np.pi / 4 * np.arange(-40, 41)])
+    x = np.asarray(jnp.asarray(x, dtype)).astype(np.float64)  # the values the function sees
+    s, c = jax.jit(_fast._sincos)(jnp.asarray(x, dtype))
+    tolerance = rel * (1.0 + np.abs(x))
+    assert np.all(np.abs(np.asarray(s, np.float64) - np.sin(x)) <= tolerance)
+    assert np.all(np.abs(np.asarray(c, np.float64) - np.cos(x)) <= tolerance)
+    _, (ds, dc) = jax.jvp(_fast._sincos, (jnp.asarray(0.7, dtype),), (jnp.asarray(2.0, dtype),))
+    np.testing.assert_allclose([ds, dc], [2 * np.cos(0.7), -2 * np.sin(0.7)], rtol=10 * rel)
+
+
 def test_unrolled_cholesky_solves():
     rng = np.random.default_rng(0)
     a = rng.normal(size=(5, 5))
