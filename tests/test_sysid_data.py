@@ -1,5 +1,7 @@
 """Logs: CSV/NPZ round trip, bad files rejected with the documented errors, Savitzky-Golay
-derivatives against closed forms, excitation inside the limits."""
+derivatives against closed forms, excitation inside the limits, stable simulated tracking."""
+
+import warnings
 
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ from jaxarm.sysid import (
     estimate_derivatives,
     evaluate,
     fit_to_limits,
+    generate_data,
     load_log,
     position_range,
     random_fourier,
@@ -123,3 +126,21 @@ def test_excitation_respects_limits(name):
     assert np.all(np.abs(qd) <= 0.9 * vlim[None, :] + 1e-9)
     # Periodic with exact derivatives: finite differences of q agree with qd.
     np.testing.assert_allclose(np.gradient(q, 10.0 / 2000, axis=0)[5:-5], qd[5:-5], atol=1e-3 * np.abs(qd).max())
+
+
+def test_simulated_tracking_is_stable_on_the_light_wrist():
+    """generate_data(method="simulate") scales its PD gains with each joint's inertia, so rrpr
+    (wrist D44 ~ 2e-3 kg m^2 next to a 1 kg rod) tracks the reference; the old fixed gains
+    kp = 400, kd = 40 put the wrist's damping pole at kd / D44 ~ 2e4 1/s and the RK4 log is garbage."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        robot = jaxarm.load_robot("rrpr")
+    traj = fit_to_limits(robot, random_fourier(robot, 3, 4.0, seed=0), margin=0.3)
+    kw = dict(duration=1.0, rate=100.0, method="simulate", integrator="rk4", substeps=2)
+    _, clean, _ = generate_data(robot, traj, **kw)
+    q_des = np.asarray(evaluate(traj, clean.t)[0])
+    swing = np.ptp(q_des, axis=0)
+    assert np.all(np.isfinite(clean.q))
+    assert np.all(np.max(np.abs(clean.q - q_des), axis=0) < 0.01 * swing)
+    _, fixed, _ = generate_data(robot, traj, kp=400.0, kd=40.0, **kw)
+    assert not np.max(np.abs(fixed.q - q_des)[:, 3]) < 0.01 * swing[3]

@@ -2,6 +2,7 @@
 
 import warnings
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -23,6 +24,7 @@ from jaxarm.sysid import (
     torque_rmse,
     with_derivatives,
 )
+from jaxarm.sysid.estimators import _shooting_problem
 
 NOISE_FREE_TOL = 1e-6      # relative, base parameters
 Z_MAX = 3.0                # standard errors
@@ -97,14 +99,29 @@ def test_noisy_wls_within_standard_errors(noisy_rrpr):
     assert np.all(torque_rmse(pred, held_tau) / noise < RMSE_OVER_NOISE)
 
 
-def test_consistent_fit_is_physical_and_as_accurate_as_least_squares(noisy_rrpr):
+def _loss_lower_bound(W, y, weights, dof):
+    """The fit's normalised loss can fall no lower than unconstrained weighted least squares
+    (numpy's lstsq, on the same QR-compressed residual the fit minimises)."""
+    w = np.tile(weights, W.shape[0] // dof)
+    Q, R = np.linalg.qr(W * w[:, None])
+    c = Q.T @ (w * y)
+    x = np.linalg.lstsq(R, c, rcond=1e-13)[0]
+    return np.sum((R @ x - c) ** 2) / np.sum((w * y) ** 2)
+
+
+@pytest.mark.parametrize("solver", ["lm", "lbfgs"])
+def test_consistent_fit_is_physical_and_as_accurate_as_least_squares(noisy_rrpr, solver):
     robot, train, held, held_tau, noise, W, y, bp = noisy_rrpr
     theta_true = np.asarray(robot_to_theta(robot))
     truth = np.asarray(bp.base(theta_true))
     ls = least_squares(bp.base_regressor(W), y, robot.dof, weighted=True)
     prior = theta_true * (1 + 0.3 * np.random.default_rng(7).uniform(-1, 1, theta_true.shape))
-    fit = fit_consistent(W, y, robot.dof, prior, projection=bp.projection, weights=1 / ls.joint_sigma, steps=1000)
+    fit = fit_consistent(W, y, robot.dof, prior, projection=bp.projection, weights=1 / ls.joint_sigma,
+                         steps=300, solver=solver)
     assert is_physically_consistent(fit.theta).all()
+    # Converged: within 1e-4 of the unconstrained optimum (the constraint is active on link 3 here).
+    bound = _loss_lower_bound(W, y, 1 / ls.joint_sigma, robot.dof)
+    assert bound <= fit.history[-1] <= (1 + 1e-4) * bound, (fit.history[-1], bound)
     base = np.asarray(bp.base(fit.theta))
     z = np.abs(base - truth) / ls.std
     assert z.max() < Z_MAX
@@ -139,3 +156,39 @@ def test_simulation_error_fit_recovers_mass_and_friction():
     np.testing.assert_allclose(np.asarray(fit.robot.viscous), [0.5, 0.3], rtol=0.1)
     np.testing.assert_allclose(np.asarray(fit.robot.coulomb), [0.3, 0.2], rtol=0.1)
     assert fit.history[-1] < 1e-3 * fit.history[0]
+
+
+def test_shooting_jacobian_matches_jacfwd():
+    """The window-by-window Jacobian of the multiple-shooting residuals equals jax.jacfwd of the
+    whole residual vector (at a point away from the start, with continuity terms)."""
+    true = jaxarm.load_robot("planar2").replace(viscous=jnp.array([0.5, 0.3]), coulomb=jnp.array([0.3, 0.2]))
+    t = 0.01 * np.arange(50)  # any log will do: the check is on derivatives, not on the fit
+    q = np.stack([np.sin(2 * t), 0.5 * np.cos(3 * t)], axis=1)
+    tau = np.stack([2 * np.cos(t), np.sin(4 * t)], axis=1)
+    residuals, jacobian, x0 = _shooting_problem(
+        true, t, q, tau, [("mass", 1), ("coulomb", 0)], window=12, position_noise=1e-3,
+        continuity_weight=2.0, qd_init=None, velocity_unit=0.01, integrator="semi_implicit_euler", substeps=1)
+    x = x0 + 0.1 * jnp.sin(jnp.arange(x0.shape[0], dtype=x0.dtype))
+    expected = np.asarray(jax.jit(jax.jacfwd(residuals))(x))
+    np.testing.assert_allclose(np.asarray(jax.jit(jacobian)(x)), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+@pytest.mark.slow
+def test_simulation_error_fit_on_rrpr():
+    """configs/sysid/rrpr_simerr.yaml's problem: rod mass +30%, all viscous -30%, all Coulomb
+    +30%; positions with 1e-3 rad | m noise at 100 Hz, 3 s (about 1 min on 2 cores)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        true = jaxarm.load_robot("rrpr")
+    traj = fit_to_limits(true, random_fourier(true, 3, 4.0, seed=0), margin=0.3)
+    kw = dict(integrator="rk4", substeps=2)
+    data, _, _ = generate_data(true, traj, duration=3.0, rate=100.0, encoder_noise=1e-3, method="simulate",
+                               derivatives="none", seed=0, **kw)
+    smooth = with_derivatives(data, 21, 3, filter_torque=False, trim=False)
+    free = [("mass", 2)] + [("viscous", j) for j in range(4)] + [("coulomb", j) for j in range(4)]
+    init = true.replace(mass=true.mass.at[2].multiply(1.3), viscous=true.viscous * 0.7, coulomb=true.coulomb * 1.3)
+    fit = fit_simulation_error(init, data.t, data.q, data.tau, free, window=25, steps=40, position_noise=1e-3,
+                               qd_init=smooth.qd, **kw)
+    np.testing.assert_allclose(float(fit.robot.mass[2]), float(true.mass[2]), rtol=0.01)
+    np.testing.assert_allclose(np.asarray(fit.robot.viscous), np.asarray(true.viscous), rtol=0.1)
+    np.testing.assert_allclose(np.asarray(fit.robot.coulomb), np.asarray(true.coulomb), rtol=0.1)

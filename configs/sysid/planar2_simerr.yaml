@@ -1,8 +1,7 @@
 # Simulation-error fit (multiple shooting through jaxarm.sim, Levenberg-Marquardt) from noisy
 # position-only data: planar2 with joint friction; the initial model has m2 +30%, viscous -30%,
 # Coulomb +30%. Run: jaxarm-sysid configs/sysid/planar2_simerr.yaml
-# (rrpr is not shipped here: generate_data's fixed PD gains kp=400, kd=40 make the explicit
-#  integrator unstable on rrpr's light wrist, kd dt / I >> 2 -- see docs/sysid.md, Known limits.)
+# (configs/sysid/rrpr_simerr.yaml is the same fit on the 4-DOF rrpr arm.)
 robot: planar2
 true_overrides: {viscous: [0.5, 0.3], coulomb: [0.3, 0.2]}
 output: runs/sysid/planar2_simerr

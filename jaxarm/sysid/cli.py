@@ -212,7 +212,10 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
         sim_kw = dict(integrator=common["integrator"], substeps=common["substeps"] * stride)
         q_ref = h_q[1: ((len(h_t) - 1) // horizon) * horizon + 1]
         free_rmse = {}
-        for name, model in (("identified", free_robot), ("initial", prior_robot)):
+        models = [("identified", free_robot), ("initial", prior_robot)]
+        if synthetic:  # the truth's own error: restart noise and open-loop drift (the floor)
+            models.append(("true", true))
+        for name, model in models:
             sim_q = est.free_simulation(model, h_t, h_q, h_qd, h_tau, horizon, **sim_kw)
             free_rmse[name] = np.sqrt(np.mean((sim_q - q_ref) ** 2, axis=0)).tolist()
         metrics["free_simulation_rmse"] = free_rmse

@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxarm.dynamics import inverse_dynamics
+from jaxarm.dynamics import inverse_dynamics, mass_matrix
 from jaxarm.robot import Robot
 from jaxarm.sysid.excitation import FourierTrajectory, evaluate
 
@@ -44,6 +44,7 @@ __all__ = [
     "SysIdData",
     "LogFormatError",
     "generate_data",
+    "tracking_gains",
     "load_log",
     "save_log",
     "estimate_derivatives",
@@ -94,7 +95,7 @@ def _tracking_rollout(robot, traj, t, dt, kp, kd, integrator, substeps):
     state = init_state(robot, q_des[0], qd_des[0])
 
     def body(s, k):
-        tau = ff[k] + kp * (q_des[k] - s.q) + kd * (qd_des[k] - s.qd)
+        tau = ff[k] + kp[k] * (q_des[k] - s.q) + kd[k] * (qd_des[k] - s.qd)
         tau = jnp.clip(tau, -robot.effort_limit, robot.effort_limit)
         qdd = acceleration(robot, s.q, s.qd, tau)
         nxt = step(robot, s, tau, dt, integrator=integrator, substeps=substeps)
@@ -104,6 +105,47 @@ def _tracking_rollout(robot, traj, t, dt, kp, kd, integrator, substeps):
     return q, qd, qdd, tau
 
 
+def _inertia_along(robot, q_des):
+    """(T, n) diagonal of the mass matrix (armature included) along the reference positions."""
+    return jax.vmap(lambda q_: jnp.diagonal(mass_matrix(robot, q_)))(q_des)
+
+
+_inertia_along_jit = jax.jit(_inertia_along)
+
+
+def tracking_gains(robot: Robot, traj: FourierTrajectory, t, *, frequency: float = 20.0,
+                   damping_ratio: float = 1.0, kp=None, kd=None):
+    """Per-step PD gains for ``generate_data(method="simulate")``.
+
+    By default every joint gets the same closed-loop bandwidth: ``kp_j(t) = D_jj(q_des(t)) w^2``,
+    ``kd_j(t) = 2 zeta w D_jj(q_des(t))`` (gain scheduling on the reference, so the loop stays
+    linear in the state). Fixed gains do not suit every robot: ``kd = 40`` on ``rrpr``'s wrist
+    (``D_44`` about 2e-3 kg m^2) puts the damping pole at ``kd / D_44`` = 2e4 1/s, far outside the
+    stability region of an explicit integrator at millisecond steps (Euler needs
+    ``h kd / D_jj < 2``), while the same gains are soft on the PUMA's shoulder. With inertia
+    scaling the poles sit at ``-zeta w +- w sqrt(zeta^2 - 1)`` for every joint, so ``w h << 1``
+    is the one stability condition.
+
+    Args:
+        t: (T,) times [s]; frequency: closed-loop natural frequency ``w`` [rad/s];
+        damping_ratio: ``zeta``; kp, kd: scalars or (n,) fixed gains overriding the scaling.
+
+    Returns:
+        kp, kd: each (T, n).
+    """
+    if not frequency > 0 or not damping_ratio >= 0:
+        raise ValueError(f"tracking_gains: frequency={frequency!r} must be > 0 and "
+                         f"damping_ratio={damping_ratio!r} >= 0")
+    dtype = robot.mass.dtype
+    t = jnp.asarray(t, dtype=dtype)
+    q_des = evaluate(traj, t)[0]
+    inertia = _inertia_along_jit(robot, q_des)
+    shape = inertia.shape
+    kp = inertia * frequency**2 if kp is None else jnp.broadcast_to(jnp.asarray(kp, dtype=dtype), shape)
+    kd = inertia * (2.0 * damping_ratio * frequency) if kd is None else jnp.broadcast_to(jnp.asarray(kd, dtype=dtype), shape)
+    return kp, kd
+
+
 _batched_inverse_dynamics = jax.jit(jax.vmap(inverse_dynamics, in_axes=(None, 0, 0, 0)))
 _tracking_rollout_jit = jax.jit(_tracking_rollout, static_argnums=(6, 7))
 
@@ -111,8 +153,8 @@ _tracking_rollout_jit = jax.jit(_tracking_rollout, static_argnums=(6, 7))
 def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rate: float,
                   encoder_noise: float = 0.0, torque_noise: float = 0.0, seed: int = 0,
                   method: str = "inverse_dynamics", derivatives: str = "exact",
-                  start: float = 0.0, kp: float = 400.0, kd: float = 40.0,
-                  integrator: str = "rk4", substeps: int = 4):
+                  start: float = 0.0, tracking_frequency: float = 20.0, tracking_damping: float = 1.0,
+                  kp=None, kd=None, integrator: str = "rk4", substeps: int = 4):
     """Sample the true robot along an excitation trajectory and add measurement noise.
 
     Args:
@@ -123,7 +165,10 @@ def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rat
         method: ``"inverse_dynamics"`` (tau from inverse dynamics along the designed trajectory)
             or ``"simulate"`` (the true model is simulated with ``jaxarm.sim`` under
             feed-forward + PD tracking, ``tau = ID(q_des) + kp e + kd e_dot``; the applied tau,
-            the simulated q, qd and the model's qdd are logged).
+            the simulated q, qd and the model's qdd are logged). The gains scale with each
+            joint's inertia along the reference (``tracking_gains``): closed-loop natural
+            frequency ``tracking_frequency`` [rad/s], damping ratio ``tracking_damping``;
+            ``kp``, ``kd`` (scalars or (n,)) replace them with fixed gains.
         derivatives: ``"exact"`` logs the noise-free qd, qdd; ``"none"`` logs q and tau only
             (estimate them with ``with_derivatives``).
         start: time of the first sample [s] (a held-out set can start elsewhere on the period).
@@ -143,7 +188,9 @@ def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rat
         q, qd, qdd = evaluate(traj, t)
         tau = _batched_inverse_dynamics(robot, q, qd, qdd)
     else:
-        q, qd, qdd, tau = _tracking_rollout_jit(robot, traj, t, dt, kp, kd, integrator, substeps)
+        kp_t, kd_t = tracking_gains(robot, traj, t, frequency=tracking_frequency,
+                                    damping_ratio=tracking_damping, kp=kp, kd=kd)
+        q, qd, qdd, tau = _tracking_rollout_jit(robot, traj, t, dt, kp_t, kd_t, integrator, substeps)
     q, qd, qdd, tau = (np.asarray(x, dtype=np.float64) for x in (q, qd, qdd, tau))
     rng = np.random.default_rng(seed)
     tau_std = torque_noise * np.sqrt(np.mean(tau**2, axis=0))

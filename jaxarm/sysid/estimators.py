@@ -17,7 +17,8 @@ simulation-error fit through the differentiable simulator.
    the standard vector, so the stacked regressor is formed once and every optimiser step costs a
    matrix-vector product. Directions the data cannot see are held by a weak quadratic pull
    toward a prior model (``prior_weight``); they are reported as non-identifiable, not claimed.
-   Optimiser: Levenberg-Marquardt on the QR-compressed residual (default), or optax L-BFGS.
+   Optimiser: Levenberg-Marquardt on the QR-compressed residual (default), or optax L-BFGS in
+   variables whitened by the Gauss-Newton matrix.
 3. ``fit_simulation_error`` -- for logs of positions and commanded efforts only: the model is
    simulated with ``jaxarm.sim.step`` over short windows (multiple shooting; Bock & Plitt 1984),
    each window starting from its own free initial state, and the misfit between simulated and
@@ -182,8 +183,7 @@ class ConsistentFit:
 
 def fit_consistent(W, y, dof: int, prior_theta, *, projection=None, weights=None, init_theta=None,
                    prior_weight: float = 1e-8, steps: int = 200, tol: float = 1e-14,
-                   solver: str = "lm", learning_rate: float = 1.0,
-                   progress: bool = False) -> ConsistentFit:
+                   solver: str = "lm", refresh: int = 20, progress: bool = False) -> ConsistentFit:
     """Physically consistent least squares over log-Cholesky variables.
 
     The weighted residual is compressed once by a QR decomposition, ``w W = Q R``, so that
@@ -198,17 +198,21 @@ def fit_consistent(W, y, dof: int, prior_theta, *, projection=None, weights=None
             parameters scaled by the prior's magnitudes), so it never biases an identifiable
             combination; without it the pull acts on every parameter.
         weights: (n,) per-joint row weights (e.g. 1 / noise std); default ones.
-        init_theta: starting point (default ``prior_theta``).
+        init_theta: starting point; default: the unconstrained least-squares solution (base
+            parameters from the data, the rest from the prior; ``_unconstrained_start``) lifted
+            into the consistent set by ``theta_to_log_cholesky``. Measured on rrpr it cuts the
+            iterations to a given loss by 10-30x against starting at the prior (docs/sysid.md).
         prior_weight: weight of the mean squared scaled pull relative to the weighted squared
             residual normalised by the weighted squared torque.
-        steps: maximum iterations; stops when the relative loss change falls below ``tol``.
+        steps: maximum iterations; stops when the loss has not fallen by more than ``tol``
+            (relative) for ``_PATIENCE`` iterations in a row.
         solver: ``"lm"`` -- Levenberg-Marquardt (More 1978) on the compressed residual with the
-            Jacobian from ``jax.jacfwd`` (default: converges in tens of iterations);
-            ``"lbfgs"`` -- ``optax.lbfgs`` on the same loss (first-order; converges far more
-            slowly on this badly scaled problem, see docs/sysid.md).
+            Jacobian from ``jax.jacfwd`` (default); ``"lbfgs"`` -- ``optax.lbfgs`` with its zoom
+            line search, on the same loss in whitened variables (``_whitened_lbfgs``: the
+            Gauss-Newton matrix at the current point, recomputed every ``refresh`` iterations,
+            maps the variables so that the loss is nearly isotropic). docs/sysid.md compares them.
+        refresh: L-BFGS iterations between recomputations of the whitening (``"lbfgs"`` only).
     """
-    from tqdm.auto import tqdm
-
     if solver not in ("lm", "lbfgs"):
         raise ValueError(f"fit_consistent: solver={solver!r}; expected 'lm' or 'lbfgs'")
     W, y = jnp.asarray(W), jnp.asarray(y)
@@ -233,57 +237,145 @@ def fit_consistent(W, y, dof: int, prior_theta, *, projection=None, weights=None
         theta = log_cholesky_to_theta(phi, dof)
         return jnp.concatenate([(R @ theta - c) / data_scale, pull_scale * (null @ ((theta - prior) / scale))])
 
-    def loss(phi):
-        return jnp.sum(residuals(phi) ** 2)
-
-    phi = jnp.asarray(theta_to_log_cholesky(prior_theta if init_theta is None else init_theta, dof), dtype=W.dtype)
-    history = [float(loss(phi))]
-    bar = tqdm(range(steps), desc=f"consistent fit ({solver})", disable=not progress)
+    if init_theta is None:
+        init_theta = _unconstrained_start(np.asarray(R), np.asarray(c), projection, np.asarray(prior), np.asarray(scale))
+    phi = jnp.asarray(theta_to_log_cholesky(init_theta, dof), dtype=W.dtype)
     if solver == "lm":
-        @jax.jit
-        def lm_step(phi, mu):
-            r = residuals(phi)
-            J = jax.jacfwd(residuals)(phi)
-            g = J.T @ r
-            H = J.T @ J
-            damp = mu * jnp.full((H.shape[0],), jnp.mean(jnp.diagonal(H)))
-            delta = -jnp.linalg.solve(H + jnp.diag(damp), g)
-            trial = phi + delta
-            new = loss(trial)
-            better = jnp.isfinite(new) & (new < jnp.sum(r**2))
-            return jnp.where(better, trial, phi), jnp.where(better, jnp.maximum(mu / 3.0, 1e-12), mu * 10.0), jnp.where(better, new, jnp.sum(r**2)), better
-
-        mu = jnp.asarray(1e-3, dtype=W.dtype)
-        stalls = 0
-        for _ in bar:
-            phi, mu, value, better = lm_step(phi, mu)
-            previous = history[-1]
-            history.append(float(value))
-            bar.set_postfix(loss=f"{history[-1]:.3e}")
-            stalls = 0 if bool(better) and previous - history[-1] > tol * previous else stalls + 1
-            if stalls >= 30 or history[-1] == 0.0:
-                break
+        phi, history = _levenberg_marquardt(residuals, phi, steps, tol, "consistent fit (LM)", progress)
     else:
-        import optax
-
-        opt = optax.lbfgs(learning_rate=learning_rate)
-        state = opt.init(phi)
-        value_and_grad = optax.value_and_grad_from_state(loss)
-
-        @jax.jit
-        def update(phi, state):
-            value, grad = value_and_grad(phi, state=state)
-            updates, state = opt.update(grad, state, phi, value=value, grad=grad, value_fn=loss)
-            return optax.apply_updates(phi, updates), state, value
-
-        for _ in bar:
-            phi, state, value = update(phi, state)
-            history.append(float(value))
-            bar.set_postfix(loss=f"{history[-1]:.3e}")
-            if abs(history[-2] - history[-1]) <= tol * max(abs(history[-1]), 1e-300):
-                break
-    bar.close()
+        phi, history = _whitened_lbfgs(residuals, phi, steps, tol, refresh, "consistent fit (L-BFGS)", progress)
     return ConsistentFit(theta=np.asarray(log_cholesky_to_theta(phi, dof)), phi=np.asarray(phi), history=history)
+
+
+def _unconstrained_start(R, c, projection, prior, scale):
+    """(p,) minimiser of ``|R theta - c|`` that equals the prior off the identifiable subspace.
+
+    ``R theta`` depends on ``theta`` only through the base parameters ``K theta``, so in the
+    scaled variables ``u = theta / scale`` the data fix ``K' u`` (``K' = K diag(scale)``) and the
+    rest is the prior's: ``u = K'^+ v + (1 - K'^+ K') u_prior`` with ``v`` from a full-rank least
+    squares problem (columns normalised). Without a projection, ``K = 1``.
+    """
+    K = np.eye(R.shape[1]) if projection is None else np.asarray(projection, dtype=np.float64)
+    Ks_pinv = np.linalg.pinv(K * scale[None, :])
+    A = (R * scale[None, :]) @ Ks_pinv
+    norms = np.linalg.norm(A, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    v = np.linalg.lstsq(A / norms[None, :], c, rcond=None)[0] / norms
+    u_prior = prior / scale
+    u = Ks_pinv @ v + u_prior - Ks_pinv @ (K * scale[None, :]) @ u_prior
+    return u * scale
+
+
+# Iterations without a relative loss decrease above ``tol`` before a solver stops. For LM a
+# rejected step raises the damping tenfold, so 10 in a row shrink the step by ~1e10: converged.
+_PATIENCE = 10
+
+
+def _levenberg_marquardt(residuals, x, steps, tol, desc, progress, jacobian=None):
+    """Levenberg's damped Gauss-Newton (More 1978) with the Jacobian from ``jax.jacfwd``.
+
+    Minimises ``|residuals(x)|^2``; the damping ``mu`` (relative to the mean diagonal of
+    ``J^T J``) falls threefold after an accepted step and rises tenfold after a rejected one.
+    Serves the consistent fit and the simulation-error fit.
+
+    Args:
+        jacobian: function of ``x`` returning ``d residuals / d x`` (default ``jax.jacfwd(residuals)``).
+
+    Returns:
+        (x, history): the final point and the loss after every iteration (first entry: start).
+    """
+    from tqdm.auto import tqdm
+
+    def loss(x_):
+        return jnp.sum(residuals(x_) ** 2)
+
+    @jax.jit
+    def lm_step(x_, mu):
+        r = residuals(x_)
+        J = (jax.jacfwd(residuals) if jacobian is None else jacobian)(x_)
+        H = J.T @ J
+        damp = mu * jnp.full((H.shape[0],), jnp.mean(jnp.diagonal(H)))
+        trial = x_ - jnp.linalg.solve(H + jnp.diag(damp), J.T @ r)
+        new, old = loss(trial), jnp.sum(r**2)
+        better = jnp.isfinite(new) & (new < old)
+        return (jnp.where(better, trial, x_), jnp.where(better, jnp.maximum(mu / 3.0, 1e-12), mu * 10.0),
+                jnp.where(better, new, old), better)
+
+    mu = jnp.asarray(1e-3, dtype=x.dtype)
+    history, stalls = [float(loss(x))], 0
+    bar = tqdm(range(steps), desc=desc, disable=not progress)
+    for _ in bar:
+        x, mu, value, better = lm_step(x, mu)
+        previous = history[-1]
+        history.append(float(value))
+        bar.set_postfix(loss=f"{history[-1]:.4e}")
+        stalls = 0 if bool(better) and previous - history[-1] > tol * previous else stalls + 1
+        if stalls >= _PATIENCE or history[-1] == 0.0:
+            break
+    bar.close()
+    return x, history
+
+
+def _whitened_lbfgs(residuals, x, steps, tol, refresh, desc, progress, floor: float = 1e-12):
+    """``optax.lbfgs`` (zoom line search) on ``|residuals(x)|^2`` in whitened variables.
+
+    The consistent-fit loss is badly scaled (its Gauss-Newton matrix ``H = J^T J`` spans ~20
+    decades: masses against small products of inertia, identifiable directions against the
+    weak prior pull), which stalls any first-order method. So L-BFGS runs on ``z`` with
+    ``x = x_0 + P z``, ``P = V diag(max(lambda, floor lambda_max))^-1/2`` from ``H(x_0) = V
+    diag(lambda) V^T``: near ``x_0`` the loss in ``z`` has a Hessian close to the identity (the
+    preconditioning of Nocedal & Wright 2006, sec. 7.2, with the Gauss-Newton matrix). Every
+    ``refresh`` iterations ``x_0`` moves to the current point and ``P`` and the L-BFGS memory
+    are renewed, because ``H`` changes along the nonlinear log-Cholesky map.
+
+    Returns:
+        (x, history) as ``_levenberg_marquardt``.
+    """
+    import optax
+    from tqdm.auto import tqdm
+
+    def loss(x_):
+        return jnp.sum(residuals(x_) ** 2)
+
+    @jax.jit
+    def whitening(x0):
+        J = jax.jacfwd(residuals)(x0)
+        eig, V = jnp.linalg.eigh(J.T @ J)
+        return V / jnp.sqrt(jnp.maximum(eig, floor * eig[-1]))[None, :]
+
+    opt = optax.lbfgs()
+
+    def loss_z(z, x0, P):
+        return loss(x0 + P @ z)
+
+    value_and_grad = optax.value_and_grad_from_state(loss_z)
+
+    @jax.jit
+    def update(z, state, x0, P):
+        value, grad = value_and_grad(z, x0, P, state=state)
+        updates, state = opt.update(grad, state, z, value=value, grad=grad,
+                                    value_fn=lambda z_: loss_z(z_, x0, P))
+        # The zoom line search leaves the loss at the new point in the state.
+        return optax.apply_updates(z, updates), state, optax.tree_utils.tree_get(state, "value")
+
+    history, stalls = [float(loss(x))], 0
+    bar = tqdm(range(steps), desc=desc, disable=not progress)
+    z = state = P = None
+    for k in bar:
+        if k % refresh == 0:
+            x = x if z is None else x + P @ z
+            P = whitening(x)
+            z = jnp.zeros_like(x)
+            state = opt.init(z)
+        z, state, value = update(z, state, x, P)
+        previous = history[-1]
+        history.append(float(value))
+        bar.set_postfix(loss=f"{history[-1]:.4e}")
+        stalls = 0 if previous - history[-1] > tol * previous else stalls + 1
+        if stalls >= _PATIENCE or history[-1] == 0.0:
+            break
+    bar.close()
+    return x + P @ z, history
 
 
 # ---------------------------------------------------------------- simulation-error fit
@@ -312,67 +404,10 @@ class SimulationErrorFit:
     history: list
 
 
-def _levenberg_marquardt(residuals, x, steps, tol, desc, progress):
-    """Levenberg's damped Gauss-Newton (More 1978) with the Jacobian from ``jax.jacfwd``."""
-    from tqdm.auto import tqdm
-
-    def loss(x_):
-        return jnp.sum(residuals(x_) ** 2)
-
-    @jax.jit
-    def lm_step(x_, mu):
-        r = residuals(x_)
-        J = jax.jacfwd(residuals)(x_)
-        H = J.T @ J
-        damp = mu * jnp.full((H.shape[0],), jnp.mean(jnp.diagonal(H)))
-        trial = x_ - jnp.linalg.solve(H + jnp.diag(damp), J.T @ r)
-        new, old = loss(trial), jnp.sum(r**2)
-        better = jnp.isfinite(new) & (new < old)
-        return (jnp.where(better, trial, x_), jnp.where(better, jnp.maximum(mu / 3.0, 1e-12), mu * 10.0),
-                jnp.where(better, new, old), better)
-
-    mu = jnp.asarray(1e-3, dtype=x.dtype)
-    history, stalls = [float(loss(x))], 0
-    bar = tqdm(range(steps), desc=desc, disable=not progress)
-    for _ in bar:
-        x, mu, value, better = lm_step(x, mu)
-        previous = history[-1]
-        history.append(float(value))
-        bar.set_postfix(loss=f"{history[-1]:.4e}")
-        stalls = 0 if bool(better) and previous - history[-1] > tol * previous else stalls + 1
-        if stalls >= 10 or history[-1] == 0.0:
-            break
-    bar.close()
-    return x, history
-
-
-def fit_simulation_error(robot: Robot, t, q, tau, free: Sequence[tuple], *, window: int = 20,
-                         steps: int = 50, position_noise: float = 1e-3, continuity_weight: float = 1.0,
-                         integrator: str = "rk4", substeps: int = 1, qd_init=None,
-                         velocity_unit: float = 0.01, tol: float = 1e-10,
-                         progress: bool = False) -> SimulationErrorFit:
-    """Fit selected parameters to a position-only log by multiple shooting through ``jaxarm.sim``.
-
-    The log is cut into windows of ``window`` steps. Window ``w`` starts from a free state
-    ``(q_w, qd_w)`` (initialised from the log: measured ``q`` and ``qd_init`` or finite
-    differences) and is simulated with ``jaxarm.sim.step`` and the logged efforts held over each
-    step. The residuals are the simulated-minus-measured positions of every window (node
-    positions included) in units of ``position_noise``, plus ``sqrt(continuity_weight)`` times
-    the mismatch between each window's end state and the next window's start. The free
-    parameters (as log-scale factors, so they stay positive) and the node states are found
-    together by Levenberg-Marquardt with the Jacobian from ``jax.jacfwd`` of the simulator.
-
-    Args:
-        robot: initial guess (geometry and all parameters that are not free).
-        t: (N,) uniformly spaced times [s]; q: (N, n) measured positions; tau: (N, n) efforts
-            applied over ``[t_k, t_{k+1})``.
-        free: ``(field, joint_index)`` pairs with field in ``"mass"``, ``"viscous"``,
-            ``"coulomb"``, ``"armature"``; each is fitted as ``init * exp(s)``.
-        window: steps per shooting window.
-        qd_init: (N, n) velocity estimates for the nodes (e.g. ``with_derivatives(..., trim=False).qd``);
-            default central differences of ``q``.
-        velocity_unit: scale of the node-velocity variables [rad/s | m/s] (conditioning only).
-    """
+def _shooting_problem(robot, t, q, tau, free, *, window, position_noise, continuity_weight,
+                      integrator, substeps, qd_init, velocity_unit):
+    """Residuals, their block-sparse Jacobian and the start point of ``fit_simulation_error``
+    (variables: ``k`` log-scales, then ``(q, qd)`` corrections of every window's start node)."""
     from jaxarm.sim import init_state, step
 
     for field, index in free:
@@ -408,19 +443,88 @@ def fit_simulation_error(robot: Robot, t, q, tau, free: Sequence[tuple], *, wind
         _, (qs, qds) = jax.lax.scan(body, init_state(model, node[0], node[1]), taus)
         return qs, qds
 
+    unit = node_unit[0]  # (2, 1)
+    weight = jnp.sqrt(jnp.asarray(continuity_weight, dtype=dtype))
+
+    def window_terms(scales_x, node_x, node_ref, taus, target):
+        """One window: (window n,) scaled position misfit and its (2, n) end state (scaled)."""
+        qs, qds = simulate_window(_scaled_robot(robot, free, scales_x), node_ref + unit * node_x.reshape(2, n), taus)
+        return ((qs - target) / position_noise).reshape(-1), jnp.stack([qs[-1], qds[-1]]) / unit
+
+    def split(x):
+        return x[:k], x[k:].reshape(windows, 2 * n)
+
     def residuals(x):
-        model = _scaled_robot(robot, free, x[:k])
-        nodes = nodes0 + node_unit * x[k:].reshape(windows, 2, n)
-        qs, qds = jax.vmap(simulate_window, in_axes=(None, 0, 0))(model, nodes, tau_w)
-        parts = [((qs - targets) / position_noise).reshape(-1),
-                 ((nodes[:, 0] - q_meas[:-1:window]) / position_noise).reshape(-1)]
+        scales_x, node_x = split(x)
+        misfit, end = jax.vmap(window_terms, in_axes=(None, 0, 0, 0, 0))(scales_x, node_x, nodes0, tau_w, targets)
+        nodes = nodes0 + node_unit * node_x.reshape(windows, 2, n)
+        parts = [misfit.reshape(-1), ((nodes[:, 0] - q_meas[:-1:window]) / position_noise).reshape(-1)]
         if windows > 1:
-            end = jnp.stack([qs[:-1, -1], qds[:-1, -1]], axis=1)
-            parts.append((jnp.sqrt(continuity_weight) * (end - nodes[1:]) / node_unit).reshape(-1))
+            parts.append((weight * (end[:-1] - nodes[1:] / node_unit)).reshape(-1))
         return jnp.concatenate(parts)
 
-    x0 = jnp.zeros((k + windows * 2 * n,), dtype=dtype)
-    x, history = _levenberg_marquardt(residuals, x0, steps, tol, "simulation-error fit (LM)", progress)
+    def jacobian(x):
+        # Window w depends only on the shared scales and its own node, so each window is
+        # differentiated with k + 2 n tangents and the block-sparse Jacobian is assembled; a plain
+        # jacfwd(residuals) would push all k + 2 n W tangents through every window.
+        scales_x, node_x = split(x)
+        (dm_ds, dm_dn), (de_ds, de_dn) = jax.vmap(jax.jacfwd(window_terms, argnums=(0, 1)),
+                                                  in_axes=(None, 0, 0, 0, 0))(scales_x, node_x, nodes0, tau_w, targets)
+        eye_w = jnp.eye(windows, dtype=dtype)
+        block = lambda d, shift_eye: jnp.einsum("wrc,wv->wrvc", d, shift_eye).reshape(-1, windows * 2 * n)
+        rows = [jnp.concatenate([dm_ds.reshape(-1, k), block(dm_dn, eye_w)], axis=1)]
+        pick_q = jnp.concatenate([jnp.eye(n, dtype=dtype), jnp.zeros((n, n), dtype=dtype)], axis=1)
+        node_rows = jnp.broadcast_to(pick_q, (windows, n, 2 * n))
+        rows.append(jnp.concatenate([jnp.zeros((windows * n, k), dtype=dtype), block(node_rows, eye_w)], axis=1))
+        if windows > 1:
+            de_ds, de_dn = de_ds.reshape(windows, 2 * n, k)[:-1], de_dn.reshape(windows, 2 * n, 2 * n)[:-1]
+            here = jnp.eye(windows - 1, windows, dtype=dtype)
+            after = jnp.eye(windows - 1, windows, k=1, dtype=dtype)
+            minus_one = jnp.broadcast_to(-jnp.eye(2 * n, dtype=dtype), (windows - 1, 2 * n, 2 * n))
+            rows.append(weight * jnp.concatenate([
+                de_ds.reshape(-1, k),
+                jnp.einsum("wrc,wv->wrvc", de_dn, here).reshape(-1, windows * 2 * n)
+                + jnp.einsum("wrc,wv->wrvc", minus_one, after).reshape(-1, windows * 2 * n)], axis=1))
+        return jnp.concatenate(rows, axis=0)
+
+    return residuals, jacobian, jnp.zeros((k + windows * 2 * n,), dtype=dtype)
+
+
+def fit_simulation_error(robot: Robot, t, q, tau, free: Sequence[tuple], *, window: int = 20,
+                         steps: int = 50, position_noise: float = 1e-3, continuity_weight: float = 1.0,
+                         integrator: str = "rk4", substeps: int = 1, qd_init=None,
+                         velocity_unit: float = 0.01, tol: float = 1e-10,
+                         progress: bool = False) -> SimulationErrorFit:
+    """Fit selected parameters to a position-only log by multiple shooting through ``jaxarm.sim``.
+
+    The log is cut into windows of ``window`` steps. Window ``w`` starts from a free state
+    ``(q_w, qd_w)`` (initialised from the log: measured ``q`` and ``qd_init`` or finite
+    differences) and is simulated with ``jaxarm.sim.step`` and the logged efforts held over each
+    step. The residuals are the simulated-minus-measured positions of every window (node
+    positions included) in units of ``position_noise``, plus ``sqrt(continuity_weight)`` times
+    the mismatch between each window's end state and the next window's start. The free
+    parameters (as log-scale factors, so they stay positive) and the node states are found
+    together by Levenberg-Marquardt with the Jacobian from ``jax.jacfwd`` of the simulator,
+    taken window by window (each window sees only the shared parameters and its own node).
+
+    Args:
+        robot: initial guess (geometry and all parameters that are not free).
+        t: (N,) uniformly spaced times [s]; q: (N, n) measured positions; tau: (N, n) efforts
+            applied over ``[t_k, t_{k+1})``.
+        free: ``(field, joint_index)`` pairs with field in ``"mass"``, ``"viscous"``,
+            ``"coulomb"``, ``"armature"``; each is fitted as ``init * exp(s)``.
+        window: steps per shooting window.
+        qd_init: (N, n) velocity estimates for the nodes (e.g. ``with_derivatives(..., trim=False).qd``);
+            default central differences of ``q``.
+        velocity_unit: scale of the node-velocity variables [rad/s | m/s] (conditioning only).
+    """
+    residuals, jacobian, x0 = _shooting_problem(
+        robot, t, q, tau, free, window=window, position_noise=position_noise,
+        continuity_weight=continuity_weight, integrator=integrator, substeps=substeps,
+        qd_init=qd_init, velocity_unit=velocity_unit)
+    k = len(free)
+    x, history = _levenberg_marquardt(residuals, x0, steps, tol, "simulation-error fit (LM)", progress,
+                                      jacobian=jacobian)
     scales = np.exp(np.asarray(x[:k]))
     return SimulationErrorFit(robot=_scaled_robot(robot, free, x[:k]), scales=scales, history=history)
 
