@@ -43,9 +43,13 @@ def regressors():
     return out
 
 
+# Jitted: op-by-op dispatch of the nested-AD inverse dynamics took 6-17 s per robot.
+_batched_inverse_dynamics = jax.jit(jax.vmap(jaxarm.inverse_dynamics, in_axes=(None, 0, 0, 0)))
+
+
 def _torques(robot, samples):
     qs, qds, qdds = (jnp.asarray(x) for x in samples)
-    return np.asarray(jax.vmap(jaxarm.inverse_dynamics, in_axes=(None, 0, 0, 0))(robot, qs, qds, qdds)).reshape(-1)
+    return np.asarray(_batched_inverse_dynamics(robot, qs, qds, qdds)).reshape(-1)
 
 
 @pytest.mark.parametrize("name", ["planar2", "rrpr", "rrpr_seed", "puma560"])

@@ -17,4 +17,4 @@ heldout: {duration: 10.0, start: 3.3}
 estimator: wls
 prior: {perturbation: 0.3}   # prior model: every parameter of the truth off by up to +-30%
 fit: {steps: 1000}
-free_simulation: {horizon: 50, stride: 10}
+free_simulation: {horizon: 500, stride: 1}   # 0.5 s open-loop segments; logged efforts held 1 ms

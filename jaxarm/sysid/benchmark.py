@@ -1,16 +1,26 @@
-"""Wall time of the identification stages (a benchmark, not a test).
+"""Wall time of the identification stages and of the shipped configs (a benchmark, not a test).
 
-Run: ``python -m jaxarm.sysid.benchmark [robot ...]`` (default ``rrpr puma560``). Prints, per
-robot, seconds for: regressor compilation + first evaluation, evaluation of 2000 samples once
-compiled, base parameters, WLS, and the consistent fit (1000 LM steps at most). Pin the cores to
-compare machines, e.g. ``taskset -c 0,1 python -m jaxarm.sysid.benchmark``.
+Run::
+
+    python -m jaxarm.sysid.benchmark [robot ...]            # stages, default rrpr puma560
+    python -m jaxarm.sysid.benchmark --configs [CONFIG ...]  # whole runs, default configs/sysid/*.yaml
+
+Stages, per robot: regressor compilation + first evaluation, evaluation of 2000 samples once
+compiled, base parameters, WLS, and the consistent fit with each solver (Levenberg-Marquardt
+and whitened optax L-BFGS, 300 iterations at most). ``--configs`` runs ``jaxarm-sysid`` on each
+config (into a temporary folder) and prints its wall time. Pin the cores to compare machines,
+e.g. ``taskset -c 0,1 python -m jaxarm.sysid.benchmark``; the load average is printed because
+the figures are only comparable on a quiet machine.
 """
 
 from __future__ import annotations
 
+import os
 import sys
+import tempfile
 import time
 import warnings
+from pathlib import Path
 
 
 def _bench(name: str) -> dict:
@@ -43,9 +53,22 @@ def _bench(name: str) -> dict:
     times["WLS"] = time.perf_counter() - start
     theta = np.asarray(robot_to_theta(robot))
     prior = theta * (1 + 0.3 * np.random.default_rng(0).uniform(-1, 1, theta.shape))
-    start = time.perf_counter()
-    fit = fit_consistent(W, y, robot.dof, prior, projection=bp.projection, weights=1 / ls.joint_sigma, steps=1000)
-    times[f"consistent fit ({len(fit.history) - 1} LM steps)"] = time.perf_counter() - start
+    for solver in ("lm", "lbfgs"):
+        start = time.perf_counter()
+        fit = fit_consistent(W, y, robot.dof, prior, projection=bp.projection, weights=1 / ls.joint_sigma,
+                             steps=300, solver=solver)
+        times[f"consistent fit, {solver} ({len(fit.history) - 1} it)"] = time.perf_counter() - start
+    return times
+
+
+def _configs(paths) -> dict:
+    from jaxarm.sysid.cli import _load_config, run
+
+    times = {}
+    for path in paths:
+        with tempfile.TemporaryDirectory() as out:
+            metrics = run(_load_config(path), Path(out), progress=False)
+        times[Path(path).name] = metrics["wall_time_s"]
     return times
 
 
@@ -53,14 +76,20 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    import os
-
-    names = (argv if argv is not None else sys.argv[1:]) or ["rrpr", "puma560"]
+    args = list(argv if argv is not None else sys.argv[1:])
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    print(f"cores available: {cores}")
-    for name in names:
-        for stage, seconds in _bench(name).items():
-            print(f"{name:10s} {stage:40s} {seconds:8.2f} s")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"cores available: {cores}; load average (1 min) at start: {load:.2f}")
+    if args and args[0] == "--configs":
+        paths = args[1:] or sorted(str(p) for p in Path("configs/sysid").glob("*.yaml"))
+        for name, seconds in _configs(paths).items():
+            print(f"{name:28s} {seconds:8.1f} s")
+    else:
+        for name in args or ["rrpr", "puma560"]:
+            for stage, seconds in _bench(name).items():
+                print(f"{name:10s} {stage:40s} {seconds:8.2f} s")
+    if hasattr(os, "getloadavg"):
+        print(f"load average (1 min) at end: {os.getloadavg()[0]:.2f}")
     return 0
 
 
