@@ -255,24 +255,35 @@ def rollout(robot: Robot, state: SimState, taus: jax.Array, dt: float, **step_op
 
 
 def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, *, robot_axis: int | None = None,
-                    keep_trajectory: bool = True, **step_options):
-    """Open-loop rollout of a batch of arms; equals ``jax.vmap(rollout, in_axes=(robot_axis, 0, 1))``.
+                    keep_trajectory: bool = True, integrator: str = "semi_implicit_euler", substeps: int = 1,
+                    limit_frequency: float = DEFAULT_LIMIT_FREQUENCY,
+                    limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO, dynamics: str = "fast"):
+    """The batched simulator: a batch of arms stepped open loop, jitted with ``FAST_MATH``.
 
-    Inside the scan the state is held batch-last, ``(n, B)``, so that joint ``j`` of every arm is
-    one contiguous row: with the fast dynamics every operation is then a unit-stride elementwise
-    op over the batch that LLVM vectorises (batch-first, ``(B, n)``, makes each of them a stride-n
-    gather). Inputs and outputs keep the usual batch-first layout; the transposes happen once per
-    call, not per step.
+    Equals ``jax.vmap(rollout, in_axes=(robot_axis, 0, 1))`` (tested), but it is the default
+    *fast* path: ``dynamics="fast"`` (the scalar-layout equations of ``jaxarm._fast``, same
+    Lagrangian by AD) compiled with ``compiler_options=FAST_MATH``, and inside the scan the state
+    is held batch-last, ``(n, B)``, so that joint ``j`` of every arm is one contiguous row and
+    every operation is a unit-stride elementwise op over the batch that LLVM vectorises
+    (batch-first makes each a stride-n gather). Inputs and outputs keep the batch-first layout;
+    the transposes happen once per call, not per step. Gradients (``jax.grad`` through it) come
+    from the reference dynamics (``_fast_acceleration``'s custom JVP).
+
+    The compiler options belong to this function's own ``jax.jit``. Called *inside* another
+    ``jax.jit`` they are the outer jit's: pass ``compiler_options=jaxarm.FAST_MATH`` there too, or
+    ``dynamics="reference"`` -- without fast math XLA:CPU neither vectorises nor quickly compiles
+    the fast path (measured: > 5 min compile, ~30x slower).
 
     Args:
         robot: the model; with ``robot_axis=0`` its array fields carry a leading (B,) axis (one
             parameter set per arm).
         states: ``SimState`` with q, qd (B, n), t and diverged (B,).
         taus: (T, B, n) efforts, one (B, n) slab per step [N m | N].
-        dt: step length [s].
+        dt: step length [s] (traced: changing it does not recompile).
         keep_trajectory: return the (B, T, ...) trajectory; ``False`` returns ``None`` in its place
             (saves memory when only the final state matters).
-        **step_options: passed to ``step`` (integrator, substeps, limits, dynamics).
+        integrator, substeps, limit_frequency, limit_damping_ratio, dynamics: as for ``step``,
+            except that ``dynamics`` defaults to ``"fast"``.
 
     Returns:
         (final_states, trajectory) with trajectory q, qd (B, T, n) and t, diverged (B, T), as from
@@ -283,8 +294,25 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
     batch = states.q.shape[0]
     if taus.ndim != 3 or taus.shape[1:] != (batch, robot.dof):
         raise ValueError(f"batched_rollout: taus has shape {taus.shape}; expected (T, {batch}, {robot.dof})")
+    if integrator not in _STEPPERS:
+        raise ValueError(f"batched_rollout: integrator={integrator!r}; expected one of {list(INTEGRATORS)}")
+    if dynamics not in DYNAMICS:
+        raise ValueError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
+    if not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"batched_rollout: substeps={substeps!r}; expected a positive int")
+    return _batched_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, robot_axis=robot_axis,
+                            keep_trajectory=keep_trajectory, integrator=integrator, substeps=substeps,
+                            dynamics=dynamics)
+
+
+@functools.partial(jax.jit, static_argnames=("robot_axis", "keep_trajectory", "integrator", "substeps", "dynamics"),
+                   compiler_options=FAST_MATH)
+def _batched_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, robot_axis, keep_trajectory,
+                     integrator, substeps, dynamics):
     batch_last = SimState(q=1, qd=1, t=0, diverged=0)
-    step_all = jax.vmap(lambda r, s, u: step(r, s, u, dt, **step_options),
+    options = dict(integrator=integrator, substeps=substeps, limit_frequency=limit_frequency,
+                   limit_damping_ratio=limit_damping_ratio, dynamics=dynamics)
+    step_all = jax.vmap(lambda r, s, u: step(r, s, u, dt, **options),
                         in_axes=(robot_axis, batch_last, 1), out_axes=batch_last)
 
     def body(s, tau):

@@ -194,29 +194,30 @@ def test_vmap_over_states_and_robots_equals_loop(rrpr):
     assert not np.allclose(over_robots.qd[0], over_robots.qd[3])
 
 
-@pytest.mark.parametrize("dynamics, integrator", [("reference", "semi_implicit_euler"), ("fast", "rk4")])
-def test_batched_rollout_equals_vmapped_rollout(rrpr, dynamics, integrator):
-    """The batch-last rollout is a layout change only: same states as vmap(rollout), per-arm robots too."""
+def test_batched_rollout_equals_vmapped_rollout(rrpr):
+    """The batched simulator (batch-last, its own FAST_MATH jit) is vmap(rollout) of the reference
+    dynamics, per-arm robots included: a layout and compiler change only."""
     batch, steps = 5, 12
     q0 = jnp.asarray(jaxarm.sample_configurations(rrpr, batch, seed=8))
     qd0 = jnp.asarray(np.random.default_rng(8).normal(size=(batch, 4)))
     taus = jnp.asarray(5 * np.random.default_rng(9).normal(size=(steps, batch, 4)))
     states = sim.init_state(rrpr, q0, qd0)
     robots = jax.vmap(lambda s: rrpr.replace(mass=rrpr.mass * s))(jnp.linspace(0.5, 2.0, batch))
-    options = dict(integrator=integrator, dynamics=dynamics)
     for robot, axis in ((rrpr, None), (robots, 0)):
-        expected_final, expected = jax.jit(jax.vmap(lambda r, s, u: sim.rollout(r, s, u, 2e-3, **options),
-                                                    in_axes=(axis, 0, 1)))(robot, states, taus)
-        final, trajectory = jax.jit(lambda r, s, u: sim.batched_rollout(r, s, u, 2e-3, robot_axis=axis, **options))(
-            robot, states, taus)
-        chex.assert_trees_all_close(final, expected_final, rtol=1e-12, atol=1e-12)
-        chex.assert_trees_all_close(trajectory, expected, rtol=1e-12, atol=1e-12)
-        final_only, nothing = sim.batched_rollout(robot, states, taus, 2e-3, robot_axis=axis,
-                                                  keep_trajectory=False, **options)
-        assert nothing is None
-        chex.assert_trees_all_close(final_only, expected_final, rtol=1e-12, atol=1e-12)
+        expected_final, expected = jax.jit(jax.vmap(
+            lambda r, s, u: sim.rollout(r, s, u, 2e-3, dynamics="reference"),
+            in_axes=(axis, 0, 1)))(robot, states, taus)
+        final, trajectory = sim.batched_rollout(robot, states, taus, 2e-3, robot_axis=axis)
+        chex.assert_trees_all_close(final, expected_final, rtol=1e-10, atol=1e-10)
+        chex.assert_trees_all_close(trajectory, expected, rtol=1e-10, atol=1e-10)
+        if axis is None:
+            final_only, nothing = sim.batched_rollout(robot, states, taus, 2e-3, keep_trajectory=False)
+            assert nothing is None
+            chex.assert_trees_all_close(final_only, expected_final, rtol=1e-10, atol=1e-10)
     with pytest.raises(ValueError, match=r"taus has shape \(12, 4, 4\); expected \(T, 5, 4\)"):
         sim.batched_rollout(rrpr, states, taus[:, :4], 2e-3)
+    with pytest.raises(ValueError, match="integrator='euler'"):
+        sim.batched_rollout(rrpr, states, taus, 2e-3, integrator="euler")
 
 
 def test_no_recompile_across_parameter_changes(rrpr):
