@@ -41,6 +41,7 @@ from jaxarm.sim import (
     FAST_MATH,
     INTEGRATORS,
     SimState,
+    StiffLimitWarning,
     acceleration,
     init_state,
     batched_rollout,
@@ -61,7 +62,7 @@ __all__ = [
     "kinetic_energy", "potential_energy", "lagrangian", "mass_matrix", "christoffel_symbols",
     "coriolis_matrix", "coriolis_force", "gravity_vector", "friction_torque", "bias_force",
     "inverse_dynamics", "forward_dynamics",
-    "SimState", "INTEGRATORS", "DYNAMICS", "FAST_MATH", "init_state", "acceleration", "step",
+    "SimState", "StiffLimitWarning", "INTEGRATORS", "DYNAMICS", "FAST_MATH", "init_state", "acceleration", "step",
     "rollout", "batched_rollout", "rollout_closed_loop", "controllers", "to_mjcf",
     "batch_mesh", "shard_batch", "sharded_rollout",
 ]

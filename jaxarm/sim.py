@@ -14,7 +14,10 @@ Physics per step (zero-order hold of ``tau`` over ``dt``, split into ``substeps`
   penetration beyond the limit (signed into the limit), ``w = limit_frequency``
   [rad/s] and ``zeta = limit_damping_ratio``. The penetration under a static load
   ``F`` is ``F / (D_jj w^2)`` (0.2 mm for the ``rrpr`` rod under gravity at the
-  default ``w = 300``). Explicit integrators need ``w dt`` well below 1.
+  default ``w = 300``). Explicit integrators need ``w h`` small (``h = dt / substeps``):
+  semi-implicit Euler is stable on the contact for ``w h < 0.83``, RK4 for ``w h < 2.79``
+  (``zeta = 1``); ``step`` and ``batched_rollout`` emit a ``StiffLimitWarning`` on the host when
+  the step is beyond that (e.g. ``w = 300`` with Euler at ``h = 5 ms``).
 * **Friction** -- viscous plus smoothed Coulomb, from ``jaxarm.friction_torque``.
 * **Non-finite states** -- if a step produces a non-finite ``q`` or ``qd`` the arm
   keeps its last finite state and ``state.diverged`` becomes (and stays) True, so a
@@ -29,17 +32,19 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import warnings
 
 import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
+import numpy as np
 
 from jaxarm import _fast
 from jaxarm.dynamics import bias_force, friction_torque, mass_matrix, require_nonsingular
 from jaxarm.robot import Robot
 
 __all__ = ["SimState", "init_state", "acceleration", "step", "rollout", "batched_rollout", "rollout_closed_loop",
-           "INTEGRATORS"]
+           "INTEGRATORS", "StiffLimitWarning", "limit_step_amplification"]
 
 INTEGRATORS = ("semi_implicit_euler", "rk4")
 DYNAMICS = ("fast", "reference")
@@ -49,6 +54,43 @@ DYNAMICS = ("fast", "reference")
 FAST_MATH = {"xla_cpu_enable_fast_math": True}
 DEFAULT_LIMIT_FREQUENCY = 300.0
 DEFAULT_LIMIT_DAMPING_RATIO = 1.0
+
+
+class StiffLimitWarning(UserWarning):
+    """The joint-limit spring-damper is unstable under the chosen integrator and step."""
+
+
+def limit_step_amplification(integrator: str, h: float, limit_frequency: float, limit_damping_ratio: float) -> float:
+    """Spectral radius of one integrator step on the limit contact alone, ``e'' = -w^2 e - 2 zeta w e'``.
+
+    Above 1 a joint that touches its limit is pushed out further each step (semi-implicit Euler
+    at ``zeta = 1`` needs ``w h < 2 sqrt(2) - 2 = 0.83``; RK4 ``w h < 2.79``). Host-side numpy.
+    """
+    w, zeta = float(limit_frequency), float(limit_damping_ratio)
+    a = np.array([[0.0, 1.0], [-w * w, -2.0 * zeta * w]])
+    if integrator == "semi_implicit_euler":  # v' = v + h a(e, v); e' = e + h v'
+        kick = np.eye(2) + h * np.array([[0.0, 0.0], a[1]])
+        drift = np.array([[1.0, h], [0.0, 1.0]])
+        step_matrix = drift @ kick
+    else:  # RK4's stability polynomial of h A
+        z = h * a
+        step_matrix = np.eye(2) + z + z @ z / 2 + z @ z @ z / 6 + z @ z @ z @ z / 24
+    return float(np.max(np.abs(np.linalg.eigvals(step_matrix))))
+
+
+def _warn_if_limits_unstable(caller, integrator, dt, substeps, limit_frequency, limit_damping_ratio):
+    try:
+        h = float(dt) / substeps
+        w, zeta = float(limit_frequency), float(limit_damping_ratio)
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        return  # traced step or settings: nothing to check on the host
+    rho = limit_step_amplification(integrator, h, w, zeta)
+    if rho > 1.0:
+        warnings.warn(
+            f"{caller}: the joint-limit spring-damper (limit_frequency={w}, limit_damping_ratio={zeta}) is unstable "
+            f"under {integrator} with step dt/substeps={h:g} s (amplification {rho:.2f} per step > 1): a joint "
+            f"that reaches its limit will be thrown out. Use more substeps, a smaller dt or a lower limit_frequency "
+            f"(w h below ~0.8 for semi_implicit_euler, ~2.7 for rk4).", StiffLimitWarning, stacklevel=3)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,6 +254,7 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
         raise ValueError(f"step: integrator={integrator!r}; expected one of {list(INTEGRATORS)}")
     if not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"step: substeps={substeps!r}; expected a positive int")
+    _warn_if_limits_unstable("step", integrator, dt, substeps, limit_frequency, limit_damping_ratio)
     stepper = _STEPPERS[integrator]
     if integrator == "rk4" and dynamics == "fast":
         stepper = _rk4_unrolled
@@ -300,6 +343,7 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
         raise ValueError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
     if not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"batched_rollout: substeps={substeps!r}; expected a positive int")
+    _warn_if_limits_unstable("batched_rollout", integrator, dt, substeps, limit_frequency, limit_damping_ratio)
     return _batched_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, robot_axis=robot_axis,
                             keep_trajectory=keep_trajectory, integrator=integrator, substeps=substeps,
                             dynamics=dynamics)

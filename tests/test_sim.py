@@ -6,6 +6,8 @@ dynamics for computed-torque control, the conserved energy of a frictionless arm
 finite differences for gradients, and python loops for vmap.
 """
 
+import warnings
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -322,3 +324,21 @@ def test_pd_gravity_reaches_setpoint(rrpr):
     plain, _ = jax.jit(lambda s: sim.rollout_closed_loop(
         rrpr, s, controllers.pd, controllers.reference_at(target), params, 1e-3, steps=4000))(state)
     assert float(jnp.max(jnp.abs(plain.q - target))) > 1e-2, "without g(q) PD has a steady-state error"
+
+
+def test_stiff_limit_warning_at_the_stability_boundary(rrpr):
+    """The host-side check flags exactly the steps at which the limit spring-damper (zeta = 1) is
+    unstable: w h > 2 sqrt(2) - 2 for semi-implicit Euler (Jury's criterion on its 2x2 map) and
+    w h > 2.785 for RK4 (the real-axis end of RK4's stability region)."""
+    w = 300.0
+    for integrator, boundary in (("semi_implicit_euler", 2 * np.sqrt(2) - 2), ("rk4", 2.785)):
+        assert sim.limit_step_amplification(integrator, 0.99 * boundary / w, w, 1.0) < 1.0
+        assert sim.limit_step_amplification(integrator, 1.01 * boundary / w, w, 1.0) > 1.0
+    state = sim.init_state(rrpr, jnp.asarray(jaxarm.sample_configurations(rrpr, 1, seed=0)[0]))
+    tau = jnp.zeros(4)
+    with pytest.warns(sim.StiffLimitWarning, match=r"limit_frequency=300.0.*dt/substeps=0.005"):
+        jax.eval_shape(lambda s: sim.step(rrpr, s, tau, 5e-3), state)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", sim.StiffLimitWarning)
+        jax.eval_shape(lambda s: sim.step(rrpr, s, tau, 5e-3, substeps=4), state)
+        jax.eval_shape(lambda s: sim.step(rrpr, s, tau, 5e-3, integrator="rk4"), state)
