@@ -123,8 +123,9 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
         ls = est.least_squares(bp.base_regressor(W), y, true.dof, weighted=estimator == "wls")
         fit = est.fit_consistent(W, y, true.dof, prior_theta, projection=bp.projection,
                                  weights=1.0 / ls.joint_sigma if ls.weighted else None,
-                                 steps=int(fcfg.get("steps", 300)), progress=progress)
-        histories["consistent fit (LM)"] = fit.history
+                                 steps=int(fcfg.get("steps", 300)), solver=str(fcfg.get("solver", "lm")),
+                                 progress=progress)
+        histories[f"consistent fit ({fcfg.get('solver', 'lm')})"] = fit.history
         base_true = np.asarray(bp.base(theta_true)) if synthetic else None
         base_fit = np.asarray(bp.base(fit.theta))
         rse = ls.std / np.maximum(np.abs(ls.theta), 1e-300)

@@ -195,8 +195,9 @@ def fit_consistent(W, y, dof: int, prior_theta, *, projection=None, weights=None
             directions the data cannot see.
         projection: (b, 13 n) base-parameter map ``K`` (``BaseParameters.projection``). When
             given, the prior pulls only on the directions ``K`` cannot see (its null space, in
-            parameters scaled by the prior's magnitudes), so it never biases an identifiable
-            combination; without it the pull acts on every parameter.
+            parameters scaled by the prior's magnitudes), so it does not bias an identifiable
+            combination unless the consistency constraint is active (then the two trade off at
+            ``prior_weight``); without it the pull acts on every parameter.
         weights: (n,) per-joint row weights (e.g. 1 / noise std); default ones.
         init_theta: starting point; default: the unconstrained least-squares solution (base
             parameters from the data, the rest from the prior; ``_unconstrained_start``) lifted
