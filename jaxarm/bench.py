@@ -60,6 +60,8 @@ def bench_jax(robot, dtype, integrator, batch, steps, dt, repeats, fast_math):
     q0 = jnp.asarray(jaxarm.sample_configurations(robot, batch, seed=0), dtype=dtype)
     state = sim.init_state(robot, q0)
     taus = jnp.zeros((steps, batch, robot.dof), dtype)
+    # Inside this jit batched_rollout runs the dynamics named here under these compiler options: the
+    # same program its own FAST_MATH jit compiles for concrete inputs, timed and costed separately.
     run = lambda s, u: sim.batched_rollout(robot, s, u, dt, integrator=integrator, dynamics=_DYNAMICS,
                                            keep_trajectory=False)[0]
     options = sim.FAST_MATH if fast_math else None

@@ -300,7 +300,7 @@ def rollout(robot: Robot, state: SimState, taus: jax.Array, dt: float, **step_op
 def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, *, robot_axis: int | None = None,
                     keep_trajectory: bool = True, integrator: str = "semi_implicit_euler", substeps: int = 1,
                     limit_frequency: float = DEFAULT_LIMIT_FREQUENCY,
-                    limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO, dynamics: str = "fast"):
+                    limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO, dynamics: str | None = None):
     """The batched simulator: a batch of arms stepped open loop, jitted with ``FAST_MATH``.
 
     Equals ``jax.vmap(rollout, in_axes=(robot_axis, 0, 1))`` (tested), but it is the default
@@ -312,10 +312,12 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
     the transposes happen once per call, not per step. Gradients (``jax.grad`` through it) come
     from the reference dynamics (``_fast_acceleration``'s custom JVP).
 
-    The compiler options belong to this function's own ``jax.jit``. Called *inside* another
-    ``jax.jit`` they are the outer jit's: pass ``compiler_options=jaxarm.FAST_MATH`` there too, or
-    ``dynamics="reference"`` -- without fast math XLA:CPU neither vectorises nor quickly compiles
-    the fast path (measured: > 5 min compile, ~30x slower).
+    Called on concrete arrays it runs under its own ``jax.jit(..., compiler_options=FAST_MATH)``.
+    Called inside a transformation (your ``jax.jit``, ``jax.grad``, ``vmap``) JAX does not let a
+    nested jit carry compiler options, and without fast math XLA:CPU neither vectorises nor quickly
+    compiles the fast path (measured: > 5 min compile, ~30x slower); so there the default falls back
+    to ``dynamics="reference"`` (same results to round-off, tested). To get the fast path under your
+    own jit, pass ``dynamics="fast"`` and jit with ``compiler_options=jaxarm.FAST_MATH``.
 
     Args:
         robot: the model; with ``robot_axis=0`` its array fields carry a leading (B,) axis (one
@@ -325,8 +327,9 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
         dt: step length [s] (traced: changing it does not recompile).
         keep_trajectory: return the (B, T, ...) trajectory; ``False`` returns ``None`` in its place
             (saves memory when only the final state matters).
-        integrator, substeps, limit_frequency, limit_damping_ratio, dynamics: as for ``step``,
-            except that ``dynamics`` defaults to ``"fast"``.
+        integrator, substeps, limit_frequency, limit_damping_ratio: as for ``step``.
+        dynamics: ``"fast"``, ``"reference"`` or ``None`` (default): ``"fast"`` on concrete inputs,
+            ``"reference"`` inside a transformation (see above).
 
     Returns:
         (final_states, trajectory) with trajectory q, qd (B, T, n) and t, diverged (B, T), as from
@@ -339,20 +342,121 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
         raise ValueError(f"batched_rollout: taus has shape {taus.shape}; expected (T, {batch}, {robot.dof})")
     if integrator not in _STEPPERS:
         raise ValueError(f"batched_rollout: integrator={integrator!r}; expected one of {list(INTEGRATORS)}")
-    if dynamics not in DYNAMICS:
-        raise ValueError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
+    if dynamics is not None and dynamics not in DYNAMICS:
+        raise ValueError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)} or None")
     if not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"batched_rollout: substeps={substeps!r}; expected a positive int")
     _warn_if_limits_unstable("batched_rollout", integrator, dt, substeps, limit_frequency, limit_damping_ratio)
-    return _batched_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, robot_axis=robot_axis,
+    traced = any(isinstance(leaf, jax.core.Tracer)
+                 for leaf in jax.tree.leaves((robot, states, taus, dt, limit_frequency, limit_damping_ratio)))
+    if dynamics is None:
+        dynamics = "reference" if traced else "fast"
+    run = _batched_rollout if traced else _batched_rollout_fast_math
+    return run(robot, states, taus, dt, limit_frequency, limit_damping_ratio, robot_axis=robot_axis,
                             keep_trajectory=keep_trajectory, integrator=integrator, substeps=substeps,
                             dynamics=dynamics)
 
 
-@functools.partial(jax.jit, static_argnames=("robot_axis", "keep_trajectory", "integrator", "substeps", "dynamics"),
-                   compiler_options=FAST_MATH)
+# ---- the fast batched path: every joint's row is its own (B,) array -------------------------------
+# Stacking the n per-joint results of the scalar dynamics into one (n, B) array makes XLA fuse the
+# whole step into the concatenate, and XLA:CPU's loop emitter then re-evaluates the shared kinematics
+# and Lagrangian terms once per output row (measured on puma560: one 7 100-op fusion, 750 us per
+# arm-step, 10x slower than the reference path). Carrying tuples of rows through the scan leaves
+# nothing to concatenate inside the loop.
+
+def _add_scaled(x, a, y):
+    return tuple(xi + a * yi for xi, yi in zip(x, y))
+
+
+@jax.custom_jvp
+def _fast_accel_rows(robot, qs, vs, taus, limit_frequency, limit_damping_ratio):
+    """``acceleration(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays."""
+    n = robot.dof
+    D, bias = _fast._euler_lagrange_scalars(robot, qs, vs)
+    rhs = []
+    for j in range(n):
+        q, v = qs[j], vs[j]
+        tau = jnp.clip(taus[j], -robot.effort_limit[j], robot.effort_limit[j])
+        above, below = q > robot.q_upper[j], q < robot.q_lower[j]
+        penetration = jnp.where(above, q - robot.q_upper[j], jnp.where(below, q - robot.q_lower[j], 0.0))
+        contact = D[j][j] * (limit_frequency**2 * penetration + 2.0 * limit_damping_ratio * limit_frequency * v)
+        friction = robot.viscous[j] * v + robot.coulomb[j] * jnp.tanh(v / robot.coulomb_velocity)
+        rhs.append(tau - jnp.where(above | below, contact, 0.0) - bias[j] - friction)
+    return _fast.cholesky_solve(D, tuple(rhs))
+
+
+@_fast_accel_rows.defjvp
+def _fast_accel_rows_jvp(primals, tangents):
+    robot, qs, vs, taus, w, zeta = primals
+    stacked = lambda r, q, v, u, w_, z_: _reference_acceleration(r, jnp.stack(q), jnp.stack(v), jnp.stack(u), w_, z_)
+    _, tangent = jax.jvp(stacked, primals, tangents)
+    return _fast_accel_rows(*primals), tuple(tangent[j] for j in range(robot.dof))
+
+
+def _fast_step_rows(robot, qs, vs, t, diverged, taus, dt, limit_frequency, limit_damping_ratio, integrator, substeps):
+    """``step(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays."""
+    accel = lambda q_, v_: _fast_accel_rows(robot, q_, v_, taus, limit_frequency, limit_damping_ratio)
+    h = dt / substeps
+
+    def one(q, v):
+        if integrator == "semi_implicit_euler":
+            v_next = _add_scaled(v, h, accel(q, v))
+            return _add_scaled(q, h, v_next), v_next
+        # The four RK4 stages in a scan: one compiled copy of the dynamics instead of four. Measured
+        # on rrpr at batch 4096 (2026-12-13): compile 15 s -> 7 s; float32 4.0 -> 2.8 M steps/s,
+        # float64 unchanged (1.6 M). The issue's compile budget (10 s) decides.
+        coefficients = jnp.asarray([_RK4_NODES, _RK4_WEIGHTS], dtype=q[0].dtype).T
+
+        def stage(carry, c):
+            kq, kv, sum_q, sum_v = carry
+            q_s, v_s = _add_scaled(q, c[0] * h, kq), _add_scaled(v, c[0] * h, kv)
+            kq, kv = v_s, accel(q_s, v_s)
+            return (kq, kv, _add_scaled(sum_q, c[1], kq), _add_scaled(sum_v, c[1], kv)), None
+
+        zeros = tuple(jnp.zeros_like(x) for x in q)
+        (_, _, sum_q, sum_v), _ = jax.lax.scan(stage, (zeros, zeros, zeros, zeros), coefficients)
+        return _add_scaled(q, h, sum_q), _add_scaled(v, h, sum_v)
+
+    if substeps == 1:
+        q_new, v_new = one(qs, vs)
+    else:
+        (q_new, v_new), _ = jax.lax.scan(lambda c, _: (one(*c), None), (qs, vs), None, length=substeps)
+    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(x) for x in q_new + v_new])
+    ok = finite & ~diverged
+    keep = lambda new, old: tuple(jnp.where(ok, a, b) for a, b in zip(new, old))
+    return keep(q_new, qs), keep(v_new, vs), t + dt, diverged | ~finite
+
+
+def _fast_batched_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, robot_axis,
+                          keep_trajectory, integrator, substeps):
+    n = robot.dof
+    step_all = jax.vmap(
+        lambda r, q, v, t, d, u: _fast_step_rows(r, q, v, t, d, u, dt, limit_frequency, limit_damping_ratio,
+                                                 integrator, substeps),
+        in_axes=(robot_axis, 0, 0, 0, 0, 0))
+
+    def body(carry, tau_rows):
+        carry = step_all(robot, *carry[:4], tau_rows)
+        return carry, (carry if keep_trajectory else None)
+
+    rows = lambda x: tuple(x[..., j] for j in range(n))
+    carry = (rows(states.q), rows(states.qd), states.t, states.diverged)
+    (q, v, t, diverged), trajectory = jax.lax.scan(body, carry, rows(taus))
+    final = SimState(q=jnp.stack(q, axis=-1), qd=jnp.stack(v, axis=-1), t=t, diverged=diverged)
+    if keep_trajectory:
+        q_rows, v_rows, ts, flags = trajectory  # (T, B) each
+        trajectory = SimState(q=jnp.swapaxes(jnp.stack(q_rows, axis=-1), 0, 1),
+                              qd=jnp.swapaxes(jnp.stack(v_rows, axis=-1), 0, 1), t=ts.T, diverged=flags.T)
+    return final, trajectory
+
+
 def _batched_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, robot_axis, keep_trajectory,
                      integrator, substeps, dynamics):
+    if dynamics == "fast":
+        require_nonsingular(robot)
+        return _fast_batched_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio,
+                                     robot_axis=robot_axis, keep_trajectory=keep_trajectory, integrator=integrator,
+                                     substeps=substeps)
     batch_last = SimState(q=1, qd=1, t=0, diverged=0)
     options = dict(integrator=integrator, substeps=substeps, limit_frequency=limit_frequency,
                    limit_damping_ratio=limit_damping_ratio, dynamics=dynamics)
@@ -370,6 +474,11 @@ def _batched_rollout(robot, states, taus, dt, limit_frequency, limit_damping_rat
         trajectory = SimState(q=jnp.transpose(trajectory.q, (2, 0, 1)), qd=jnp.transpose(trajectory.qd, (2, 0, 1)),
                               t=trajectory.t.T, diverged=trajectory.diverged.T)
     return final, trajectory
+
+
+_batched_rollout_fast_math = jax.jit(
+    _batched_rollout, static_argnames=("robot_axis", "keep_trajectory", "integrator", "substeps", "dynamics"),
+    compiler_options=FAST_MATH)
 
 
 def rollout_closed_loop(robot: Robot, state: SimState, controller, references, params, dt: float, *,
