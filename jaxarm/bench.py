@@ -129,11 +129,13 @@ def bench_mjx(robot, integrator, batch, steps, dt, repeats):
 
 
 def latency(robot, dtype, fast_math, calls=2000):
-    """Median seconds per call of one jitted step at batch 1, called from Python."""
+    """Median seconds per call of one jitted simulator step at batch 1, called from Python: one
+    arm, one step of ``batched_rollout`` (the default fast path), state fed back each call."""
     robot = _cast(robot, dtype)
-    state = sim.init_state(robot, jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=0)[0], dtype=dtype))
-    tau = jnp.zeros(robot.dof, dtype)
-    step = jax.jit(lambda s, u: sim.step(robot, s, u, 1e-3, dynamics=_DYNAMICS), compiler_options=sim.FAST_MATH if fast_math else None)
+    state = sim.init_state(robot, jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=0), dtype=dtype))
+    tau = jnp.zeros((1, 1, robot.dof), dtype)
+    step = jax.jit(lambda s, u: sim.batched_rollout(robot, s, u, 1e-3, dynamics=_DYNAMICS, keep_trajectory=False)[0],
+                   compiler_options=sim.FAST_MATH if fast_math else None)
     state = jax.block_until_ready(step(state, tau))
     times = []
     for _ in range(calls):
