@@ -158,6 +158,38 @@ def mj_step_latency(robot, calls=2000):
     return float(np.median(times))
 
 
+def breakdown(robot, dtype, batch=4096, repeats=10):
+    """Where one fast arm-step's time goes: ns per arm and XLA flops per arm of its parts, each
+    jitted alone (FAST_MATH, batch-last rows, no stacking), at ``batch`` arms."""
+    from jaxarm import _fast
+
+    robot = _cast(robot, dtype)
+    n = robot.dof
+    q = jnp.asarray(jaxarm.sample_configurations(robot, batch, seed=0), dtype)
+    rows = tuple(q[:, j] for j in range(n))
+    vs = tuple(jnp.full((batch,), 0.3, dtype) for _ in range(n))
+    zeros_ = tuple(jnp.zeros((), dtype) for _ in range(n))  # closed over: torques, unbatched
+    t_, d_ = jnp.zeros((), dtype), jnp.asarray(False)
+    w, zeta = jnp.asarray(sim.DEFAULT_LIMIT_FREQUENCY, dtype), jnp.asarray(sim.DEFAULT_LIMIT_DAMPING_RATIO, dtype)
+    parts = {
+        "kinematics + D": lambda q_, v_: _fast._mass_matrix_scalars(robot, q_)[0],
+        "D and C qd + g (linearize + transpose)": lambda q_, v_: _fast._euler_lagrange_scalars(robot, q_, v_),
+        "acceleration (+ limits, friction, Cholesky)":
+            lambda q_, v_: sim._fast_accel_rows(robot, q_, v_, zeros_, w, zeta),
+        "semi-implicit Euler step (+ divergence flag)":
+            lambda q_, v_: sim._fast_step_rows(robot, q_, v_, t_, d_, zeros_, 1e-3, w, zeta, "semi_implicit_euler", 1),
+    }
+    out = {}
+    for name, fn in parts.items():
+        compiled = jax.jit(jax.vmap(fn), compiler_options=sim.FAST_MATH).lower(rows, vs).compile()
+        cost = compiled.cost_analysis()
+        cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+        jax.block_until_ready(compiled(rows, vs))
+        seconds = _best_time(lambda: compiled(rows, vs), repeats)
+        out[name] = dict(ns_per_arm=seconds / batch * 1e9, flops_per_arm=float(cost.get("flops", 0.0)) / batch)
+    return out
+
+
 def matmul_gflops(n=1024, repeats=5):
     a = jnp.ones((n, n), jnp.float32)
     f = jax.jit(lambda x: x @ x)
@@ -228,6 +260,8 @@ def main(argv=None):
                         help="simulator dynamics path (default: fast, the path this benchmark is for)")
     parser.add_argument("--quick", action="store_true", help="rrpr only, batches 1 and 4096, 50 steps, 2 repeats")
     parser.add_argument("--out", default="runs/bench")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="only time the parts of one fast arm-step (rrpr-first model, batch 4096) and exit")
     args = parser.parse_args(argv)
     global _DYNAMICS
     _DYNAMICS = args.dynamics
@@ -235,6 +269,19 @@ def main(argv=None):
         args.models, args.batches, args.steps, args.repeats = ["rrpr"], [1, 4096], 50, 2
     fast_math = not args.no_fast_math
     nthread = os.cpu_count() or 1
+    if args.breakdown:
+        robot = jaxarm.load_robot(args.models[0])
+        lines = [f"Parts of one fast arm-step, {args.models[0]}, batch 4096, best of 10 (`python -m jaxarm.bench "
+                 f"--breakdown --models {args.models[0]}`):", "",
+                 "| dtype | part | ns per arm | flops per arm |", "|---|---|---:|---:|"]
+        for d in args.dtypes:
+            for name, r in breakdown(robot, jnp.dtype(d)).items():
+                lines.append(f"| {d} | {name} | {r['ns_per_arm']:.1f} | {r['flops_per_arm']:.0f} |")
+        text = "\n".join(lines) + "\n"
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "breakdown.md").write_text(text)
+        print(text)
+        return None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 

@@ -216,18 +216,6 @@ def _rk4(accel, q, qd, h, unroll=False):
     return q + h * sum_q, qd + h * sum_v
 
 
-def _rk4_unrolled(accel, q, qd, h):
-    k1q, k1v = qd, accel(q, qd)
-    k2q = qd + (0.5 * h) * k1v
-    k2v = accel(q + (0.5 * h) * k1q, k2q)
-    k3q = qd + (0.5 * h) * k2v
-    k3v = accel(q + (0.5 * h) * k2q, k3q)
-    k4q = qd + h * k3v
-    k4v = accel(q + h * k3q, k4q)
-    return (q + (h / 6.0) * (k1q + 2.0 * (k2q + k3q) + k4q),
-            qd + (h / 6.0) * (k1v + 2.0 * (k2v + k3v) + k4v))
-
-
 _STEPPERS = {"semi_implicit_euler": _semi_implicit_euler, "rk4": _rk4}
 
 
@@ -255,9 +243,17 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
     if not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"step: substeps={substeps!r}; expected a positive int")
     _warn_if_limits_unstable("step", integrator, dt, substeps, limit_frequency, limit_damping_ratio)
+    if dynamics not in DYNAMICS:
+        raise ValueError(f"step: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
+    if dynamics == "fast":  # the row form (see _fast_step_rows); stacked once, at the end
+        require_nonsingular(robot)
+        n = robot.dof
+        q, qd, t, diverged = _fast_step_rows(robot, tuple(state.q[j] for j in range(n)),
+                                             tuple(state.qd[j] for j in range(n)), state.t, state.diverged,
+                                             tuple(tau[j] for j in range(n)), dt, limit_frequency,
+                                             limit_damping_ratio, integrator, substeps)
+        return SimState(q=jnp.stack(q), qd=jnp.stack(qd), t=t, diverged=diverged)
     stepper = _STEPPERS[integrator]
-    if integrator == "rk4" and dynamics == "fast":
-        stepper = _rk4_unrolled
     accel = lambda q_, qd_: acceleration(robot, q_, qd_, tau, limit_frequency=limit_frequency,
                                          limit_damping_ratio=limit_damping_ratio, dynamics=dynamics)
     h = dt / substeps
