@@ -78,12 +78,15 @@ def limit_step_amplification(integrator: str, h: float, limit_frequency: float, 
     return float(np.max(np.abs(np.linalg.eigvals(step_matrix))))
 
 
-def _warn_if_limits_unstable(caller, integrator, dt, substeps, limit_frequency, limit_damping_ratio):
+def _warn_if_limits_unstable(caller, robot, integrator, dt, substeps, limit_frequency, limit_damping_ratio):
     try:
         h = float(dt) / substeps
         w, zeta = float(limit_frequency), float(limit_damping_ratio)
-    except (TypeError, jax.errors.ConcretizationTypeError):
-        return  # traced step or settings: nothing to check on the host
+        limited = bool(np.any(np.isfinite(np.asarray(robot.q_lower))) or np.any(np.isfinite(np.asarray(robot.q_upper))))
+    except (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
+        return  # traced step, settings or limits: nothing to check on the host
+    if not limited:
+        return
     rho = limit_step_amplification(integrator, h, w, zeta)
     if rho > 1.0:
         warnings.warn(
@@ -242,7 +245,7 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
         raise ValueError(f"step: integrator={integrator!r}; expected one of {list(INTEGRATORS)}")
     if not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"step: substeps={substeps!r}; expected a positive int")
-    _warn_if_limits_unstable("step", integrator, dt, substeps, limit_frequency, limit_damping_ratio)
+    _warn_if_limits_unstable("step", robot, integrator, dt, substeps, limit_frequency, limit_damping_ratio)
     if dynamics not in DYNAMICS:
         raise ValueError(f"step: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
     if dynamics == "fast":  # the row form (see _fast_step_rows); stacked once, at the end
@@ -342,7 +345,7 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
         raise ValueError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)} or None")
     if not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f"batched_rollout: substeps={substeps!r}; expected a positive int")
-    _warn_if_limits_unstable("batched_rollout", integrator, dt, substeps, limit_frequency, limit_damping_ratio)
+    _warn_if_limits_unstable("batched_rollout", robot, integrator, dt, substeps, limit_frequency, limit_damping_ratio)
     traced = any(isinstance(leaf, jax.core.Tracer)
                  for leaf in jax.tree.leaves((robot, states, taus, dt, limit_frequency, limit_damping_ratio)))
     if dynamics is None:

@@ -350,3 +350,5 @@ def test_stiff_limit_warning_at_the_stability_boundary(rrpr):
         warnings.simplefilter("error", sim.StiffLimitWarning)
         jax.eval_shape(lambda s: sim.step(rrpr, s, tau, 5e-3, substeps=4), state)
         jax.eval_shape(lambda s: sim.step(rrpr, s, tau, 5e-3, integrator="rk4"), state)
+        unlimited = frictionless(rrpr)  # no finite limits: no contact to destabilise
+        jax.eval_shape(lambda s: sim.step(unlimited, s, tau, 5e-3), state)
