@@ -129,7 +129,7 @@ def bench_mjx(robot, integrator, batch, steps, dt, repeats):
 
 
 def latency(robot, dtype, fast_math, calls=2000):
-    """Median seconds per call of one jitted simulator step at batch 1, called from Python: one
+    """Seconds per call (best of three medians) of one jitted simulator step at batch 1, from Python: one
     arm, one step of ``batched_rollout`` (the default fast path), state fed back each call."""
     robot = _cast(robot, dtype)
     state = sim.init_state(robot, jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=0), dtype=dtype))
@@ -137,12 +137,15 @@ def latency(robot, dtype, fast_math, calls=2000):
     step = jax.jit(lambda s, u: sim.batched_rollout(robot, s, u, 1e-3, dynamics=_DYNAMICS, keep_trajectory=False)[0],
                    compiler_options=sim.FAST_MATH if fast_math else None)
     state = jax.block_until_ready(step(state, tau))
-    times = []
-    for _ in range(calls):
-        t0 = time.perf_counter()
-        state = jax.block_until_ready(step(state, tau))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    medians = []
+    for _ in range(3):  # best of three medians: one background blip moves a single median by 2x
+        times = []
+        for _ in range(calls):
+            t0 = time.perf_counter()
+            state = jax.block_until_ready(step(state, tau))
+            times.append(time.perf_counter() - t0)
+        medians.append(float(np.median(times)))
+    return min(medians)
 
 
 def mj_step_latency(robot, calls=2000):
