@@ -170,24 +170,10 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
     return jsl.cho_solve(jsl.cho_factor(D, lower=True), rhs)
 
 
-# Values from the fast scalar path; derivatives (forward and, by transposition, reverse) from the
-# reference path. Both are the same function, so the derivative is exact; but reverse-mode AD
-# *through* the scalar path yields programs that XLA:CPU needs minutes to compile (measured:
-# > 4 min for a 200-step rollout gradient on rrpr, vs ~10 s for the reference path).
-@jax.custom_jvp
 def _fast_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ratio):
-    tau = jnp.clip(tau, -robot.effort_limit, robot.effort_limit)
-    D, bias = _fast.dynamics_terms(robot, q, qd)
-    diagonal = jnp.stack([D[i][i] for i in range(robot.dof)])
-    tau = tau + _limit_torque(robot, q, qd, diagonal, limit_frequency, limit_damping_ratio)
-    rhs = tau - jnp.stack(bias) - friction_torque(robot, qd)
-    return jnp.stack(_fast.cholesky_solve(D, tuple(rhs[i] for i in range(robot.dof))))
-
-
-@_fast_acceleration.defjvp
-def _fast_acceleration_jvp(primals, tangents):
-    _, tangent_out = jax.jvp(_reference_acceleration, primals, tangents)
-    return _fast_acceleration(*primals), tangent_out
+    """(n,) ``acceleration(..., dynamics="fast")``: the row form of ``_fast_accel_rows``, stacked."""
+    rows = lambda x: tuple(x[j] for j in range(robot.dof))
+    return jnp.stack(_fast_accel_rows(robot, rows(q), rows(qd), rows(tau), limit_frequency, limit_damping_ratio))
 
 
 def _semi_implicit_euler(accel, q, qd, h):
@@ -199,10 +185,9 @@ _RK4_NODES = (0.0, 0.5, 0.5, 1.0)
 _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)
 
 
-def _rk4(accel, q, qd, h, unroll=False):
-    """Classical RK4. With the reference dynamics the four stages run in a ``lax.scan`` so
-    ``accel`` is compiled once (unrolled, the four copies of the AD-generated dynamics quadrupled
-    compile time); the fast path is small enough to unroll, which lets XLA fuse across stages."""
+def _rk4(accel, q, qd, h):
+    """Classical RK4; the four stages run in a ``lax.scan`` so ``accel`` is compiled once
+    (unrolled, the four copies of the AD-generated dynamics quadrupled compile time)."""
     nodes = jnp.asarray(_RK4_NODES, dtype=q.dtype)
     weights = jnp.asarray(_RK4_WEIGHTS, dtype=q.dtype)
 
@@ -214,8 +199,7 @@ def _rk4(accel, q, qd, h, unroll=False):
         return (kq, kv, sum_q + weight * kq, sum_v + weight * kv), None
 
     zeros = jnp.zeros_like(q)
-    (_, _, sum_q, sum_v), _ = jax.lax.scan(stage, (zeros, zeros, zeros, zeros), jnp.stack([nodes, weights], axis=1),
-                                           unroll=unroll)
+    (_, _, sum_q, sum_v), _ = jax.lax.scan(stage, (zeros, zeros, zeros, zeros), jnp.stack([nodes, weights], axis=1))
     return q + h * sum_q, qd + h * sum_v
 
 
@@ -305,11 +289,10 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
     Equals ``jax.vmap(rollout, in_axes=(robot_axis, 0, 1))`` (tested), but it is the default
     *fast* path: ``dynamics="fast"`` (the scalar-layout equations of ``jaxarm._fast``, same
     Lagrangian by AD) compiled with ``compiler_options=FAST_MATH``, and inside the scan the state
-    is held batch-last, ``(n, B)``, so that joint ``j`` of every arm is one contiguous row and
-    every operation is a unit-stride elementwise op over the batch that LLVM vectorises
-    (batch-first makes each a stride-n gather). Inputs and outputs keep the batch-first layout;
+    is held batch-last, one (B,) array per joint, so that every operation is a unit-stride
+    elementwise op over the batch that LLVM vectorises (batch-first makes each a stride-n gather). Inputs and outputs keep the batch-first layout;
     the transposes happen once per call, not per step. Gradients (``jax.grad`` through it) come
-    from the reference dynamics (``_fast_acceleration``'s custom JVP).
+    from the reference dynamics (``_fast_accel_rows``' custom JVP).
 
     Called on concrete arrays it runs under its own ``jax.jit(..., compiler_options=FAST_MATH)``.
     Called inside a transformation (your ``jax.jit``, ``jax.grad``, ``vmap``) JAX does not let a
@@ -367,6 +350,10 @@ def _add_scaled(x, a, y):
     return tuple(xi + a * yi for xi, yi in zip(x, y))
 
 
+# Values from the fast scalar path; derivatives (forward and, by transposition, reverse) from the
+# reference path. Both are the same function, so the derivative is exact; but reverse-mode AD
+# *through* the scalar path yields programs that XLA:CPU needs minutes to compile (measured:
+# > 4 min for a 200-step rollout gradient on rrpr, vs ~10 s for the reference path).
 @jax.custom_jvp
 def _fast_accel_rows(robot, qs, vs, taus, limit_frequency, limit_damping_ratio):
     """``acceleration(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays."""
