@@ -99,6 +99,41 @@ def test_noisy_wls_within_standard_errors(noisy_rrpr):
     assert np.all(torque_rmse(pred, held_tau) / noise < RMSE_OVER_NOISE)
 
 
+def test_wls_covariance_is_that_of_its_own_weights(noisy_rrpr):
+    """The reported covariance is inv(Wb' S^-1 Wb) for the reported per-joint noise std S, and that
+    std is the true one to sampling error (a single OLS-residual re-weighting over-estimated the
+    quiet joints' std: on this problem the reported SE were up to 8% too large)."""
+    robot, train, held, held_tau, noise, W, y, bp = noisy_rrpr
+    Wb = np.asarray(bp.base_regressor(W))
+    ls = least_squares(Wb, y, robot.dof, weighted=True)
+    samples = Wb.shape[0] // robot.dof
+    assert np.all(np.abs(ls.joint_sigma / noise - 1) < 4 / np.sqrt(2 * samples)), ls.joint_sigma / noise
+    s = np.tile(1 / ls.joint_sigma**2, samples)
+    own = np.linalg.inv(Wb.T @ (Wb * s[:, None]))
+    np.testing.assert_allclose(ls.std, np.sqrt(np.diag(own)), rtol=2e-3)
+
+
+def test_wls_standard_errors_are_calibrated(noisy_rrpr):
+    """Over 300 torque-noise draws on a fixed regressor, each parameter's error in units of its
+    reported SE has unit spread and no offset: the SE mean what they say (the 3-SE criterion of
+    the issue is a statement about them)."""
+    robot, train, held, held_tau, noise, W, y, bp = noisy_rrpr
+    Wb = np.asarray(bp.base_regressor(W))
+    truth = np.asarray(bp.base(robot_to_theta(robot)))
+    clean = (Wb @ truth).reshape(-1, robot.dof)
+    rng = np.random.default_rng(2026)
+    draws = 300
+    z = np.empty((draws, bp.count))
+    for d in range(draws):
+        yd = (clean + noise[None, :] * rng.standard_normal(clean.shape)).reshape(-1)
+        ls = least_squares(Wb, yd, robot.dof, weighted=True)
+        z[d] = (ls.theta - truth) / ls.std
+    spread_tol = 4 / np.sqrt(2 * draws)      # 4 sampling SE of a standard deviation
+    assert np.all(np.abs(z.std(axis=0) - 1) < spread_tol), dict(zip(bp.labels, z.std(axis=0)))
+    assert np.all(np.abs(z.mean(axis=0)) < 4 / np.sqrt(draws)), dict(zip(bp.labels, z.mean(axis=0)))
+    assert abs(np.mean(np.abs(z) < 3) - 0.9973) < 0.004
+
+
 def _loss_lower_bound(W, y, weights, dof):
     """The fit's normalised loss can fall no lower than unconstrained weighted least squares
     (numpy's lstsq, on the same QR-compressed residual the fit minimises)."""

@@ -78,27 +78,47 @@ def _solve(W, y):
     return x / norms, gram_inv / (norms[:, None] * norms[None, :])
 
 
-def least_squares(Wb, y, dof: int, weighted: bool = False) -> LeastSquaresResult:
+def _joint_sigma(Wb, y, theta, dof):
+    residual = (y - Wb @ theta).reshape(-1, dof)
+    b = Wb.shape[1]
+    return jnp.sqrt(jnp.sum(residual**2, axis=0) / (residual.shape[0] - b / dof))
+
+
+def least_squares(Wb, y, dof: int, weighted: bool = False, max_reweightings: int = 20,
+                  tol: float = 1e-4) -> LeastSquaresResult:
     """OLS or WLS estimate of the base parameters with standard errors.
+
+    WLS is feasible generalised least squares with one noise std per joint (Gautier & Poignet
+    2001, "Extended Kalman filtering and weighted least squares dynamic identification of robot",
+    Control Eng. Practice 9): start from OLS residuals, then re-weight with the residual std of
+    the last WLS fit until it changes by less than ``tol`` (relative). One re-weighting is not
+    enough when the joints' noise levels differ by orders of magnitude (PUMA 560: shoulder vs
+    wrist): the OLS error of the parameters the noisy joints share with the quiet ones leaks into
+    the quiet joints' residuals, so their std is overestimated, they are under-weighted and the
+    reported standard errors of wrist parameters came out 10-25% too large. The covariance is the
+    one of the final weights.
 
     Args:
         Wb: (N n, b) base regressor (sample-major rows); y: (N n,) measured efforts.
         dof: joints n (row ``k n + j`` belongs to joint j).
-        weighted: WLS with per-joint noise std estimated from OLS residuals.
+        weighted: WLS with per-joint noise std estimated from the residuals.
+        max_reweightings: cap on the WLS re-weightings; tol: their stopping rule.
     """
     Wb, y = jnp.asarray(Wb), jnp.asarray(y)
     rows, b = Wb.shape
     theta, gram_inv = _solve(Wb, y)
-    residual = (y - Wb @ theta).reshape(-1, dof)
-    sigma_joint = jnp.sqrt(jnp.sum(residual**2, axis=0) / (residual.shape[0] - b / dof))
+    sigma_joint = _joint_sigma(Wb, y, theta, dof)
     if not weighted:
-        sigma2 = jnp.sum(residual**2) / (rows - b)
-        cov = sigma2 * gram_inv
+        residual = y - Wb @ theta
+        cov = jnp.sum(residual**2) / (rows - b) * gram_inv
     else:
-        w = jnp.tile(1.0 / sigma_joint, rows // dof)
-        theta, cov = _solve(Wb * w[:, None], y * w)
-        residual = (y - Wb @ theta).reshape(-1, dof)
-        sigma_joint = jnp.sqrt(jnp.sum(residual**2, axis=0) / (residual.shape[0] - b / dof))
+        for _ in range(max_reweightings):
+            w = jnp.tile(1.0 / sigma_joint, rows // dof)
+            theta, cov = _solve(Wb * w[:, None], y * w)
+            previous, sigma_joint = sigma_joint, _joint_sigma(Wb, y, theta, dof)
+            if float(jnp.max(jnp.abs(sigma_joint / previous - 1.0))) < tol:
+                break
+        # Covariance of the weights the estimate used; sigma_joint is within tol of them.
     return LeastSquaresResult(theta=np.asarray(theta), std=np.sqrt(np.asarray(jnp.diagonal(cov))),
                               covariance=np.asarray(cov), joint_sigma=np.asarray(sigma_joint),
                               weighted=weighted)
