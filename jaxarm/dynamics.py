@@ -134,7 +134,15 @@ def inverse_dynamics(robot: Robot, q: jax.Array, qd: jax.Array, qdd: jax.Array) 
     Args:
         q, qd, qdd: (n,) joint positions, velocities, accelerations.
     """
-    return mass_matrix(robot, q) @ qdd + bias_force(robot, q, qd) + friction_torque(robot, qd)
+    return _mass_matrix_times(robot, q, qdd) + bias_force(robot, q, qd) + friction_torque(robot, qd)
+
+
+def _mass_matrix_times(robot: Robot, q: jax.Array, v: jax.Array) -> jax.Array:
+    """(n,) ``D(q) v`` as one Jacobian-vector product of the momentum ``dT/dqd`` along ``v``
+    (T is quadratic in qd), instead of the n products that form D: the inverse-dynamics
+    regressor differentiates this once more, per parameter."""
+    momentum = lambda qd_: jax.grad(kinetic_energy, argnums=2)(robot, q, qd_)
+    return jax.jvp(momentum, (jnp.zeros_like(q),), (v,))[1]
 
 
 def require_nonsingular(robot: Robot) -> None:

@@ -60,6 +60,23 @@ def test_regressor_times_parameters_is_inverse_dynamics(regressors, name):
                                err_msg=f"{name}: Y theta != inverse_dynamics")
 
 
+@pytest.mark.parametrize("name", ["planar2", "rrpr_seed", "puma560"])
+def test_regressor_equals_forward_mode_jacobian(regressors, name):
+    """The regressor is built in reverse mode; jax.jacfwd of the inverse dynamics in the
+    parameters gives the same matrix."""
+    from jaxarm.sysid.parameters import reference_theta
+
+    robot, samples, W = regressors[name]
+    q, qd, qdd = (jnp.asarray(x[:4]) for x in samples)
+
+    def forward_mode(q_, qd_, qdd_):
+        torque = lambda theta: jaxarm.inverse_dynamics(theta_to_robot(robot, theta), q_, qd_, qdd_)
+        return jax.jacfwd(torque)(reference_theta(robot))
+
+    Y = np.asarray(jax.jit(jax.vmap(forward_mode))(q, qd, qdd)).reshape(-1, W.shape[1])
+    np.testing.assert_allclose(W[: Y.shape[0]], Y, rtol=0, atol=TOL * np.abs(Y).max())
+
+
 @pytest.mark.parametrize("name", ["rrpr", "rrpr_seed", "puma560"])
 def test_same_regressor_serves_other_parameters(regressors, name):
     """Linearity: one Y predicts the torques of a robot with different (consistent) parameters."""

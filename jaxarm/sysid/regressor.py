@@ -1,7 +1,9 @@
 """The inverse-dynamics regressor ``tau = Y(q, qd, qdd) theta`` and the base parameters.
 
-``Y`` is not typed in: it is ``jax.jacfwd`` of ``jaxarm.inverse_dynamics`` with respect to the
-parameter vector of ``jaxarm.sysid.parameters``. Torque is linear in that vector (Atkeson, An &
+``Y`` is not typed in: it is the Jacobian of ``jaxarm.inverse_dynamics`` with respect to the
+parameter vector of ``jaxarm.sysid.parameters``, taken in reverse mode (``jax.jacrev``: n
+cotangents instead of the 13 n tangents of ``jax.jacfwd``, which gives the same matrix --
+``tests/test_sysid_regressor.py`` compares them -- 12x slower on the PUMA 560). Torque is linear in that vector (Atkeson, An &
 Hollerbach 1986), so the Jacobian does not depend on the point where it is taken; it is taken
 at ``reference_theta`` (positive masses). ``tests/test_sysid_regressor.py`` checks
 ``Y @ theta == inverse_dynamics`` and compares ``Y`` with Pinocchio's
@@ -49,7 +51,7 @@ def regressor(robot: Robot, q: jax.Array, qd: jax.Array, qdd: jax.Array) -> jax.
         q, qd, qdd: (n,) joint positions [rad | m], velocities, accelerations.
     """
     torque = lambda theta: inverse_dynamics(theta_to_robot(robot, theta), q, qd, qdd)
-    return jax.jacfwd(torque)(reference_theta(robot))
+    return jax.jacrev(torque)(reference_theta(robot))
 
 
 @jax.jit
