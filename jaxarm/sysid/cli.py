@@ -3,7 +3,9 @@
 The config is YAML (examples in ``configs/sysid/``; keys documented in ``docs/sysid.md``).
 The run folder holds ``model.yaml`` (the identified robot; ``jaxarm.load_robot`` reads it),
 ``report.md`` (true vs estimated base parameters, held-out torque RMSE, free-simulation RMSE,
-non-identifiable parameters), ``metrics.json``, ``convergence.png`` and ``torque_prediction.png``.
+non-identifiable parameters), ``metrics.json``, ``convergence.png`` and ``torque_prediction.png``;
+with ``coverage: {draws: K}`` (synthetic data) also the standard errors' coverage over K fresh
+noise draws (``coverage.png``, ``coverage.npz``; ``jaxarm.sysid.coverage``).
 
 This is an application entry point: it turns on float64 (``jax_enable_x64``) for the process,
 because least squares on badly scaled regressors needs it; the library itself never does.
@@ -93,7 +95,8 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
                       torque_noise=float(dcfg.get("torque_noise", 0.0)), method=dcfg.get("method", "inverse_dynamics"),
                       derivatives=dcfg.get("derivatives", "exact"),
                       integrator=dcfg.get("integrator", "rk4"), substeps=int(dcfg.get("substeps", 4)))
-        train, _, noise_floor = sd.generate_data(true, traj, duration=float(dcfg.get("duration", 20.0)), seed=seed, **common)
+        train, train_clean, noise_floor = sd.generate_data(true, traj, duration=float(dcfg.get("duration", 20.0)),
+                                                           seed=seed, **common)
         hcfg = config.get("heldout", {})
         heldout, heldout_clean, _ = sd.generate_data(true, traj, duration=float(hcfg.get("duration", 10.0)),
                                                      start=float(hcfg.get("start", 3.3)), seed=seed + 1, **common)
@@ -154,6 +157,17 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
                 metrics["rmse_over_noise"] = {k: (v / noise_floor).tolist() for k, v in rmse.items()}
         columns = {"true": base_true, f"{estimator.upper()}": ls.theta, "std. error": ls.std,
                    "consistent fit": base_fit}
+        filter_bias = None
+        if synthetic and train.qd is None:
+            # The filter's own distortion: noise-free positions and efforts through the same
+            # filter and weights. What is left is bias, in units of the standard errors.
+            clean_p = _prepare(sd.SysIdData(t=train_clean.t, q=train_clean.q, tau=train_clean.tau), dcfg)
+            Wc = np.asarray(bp.base_regressor(np.asarray(stacked_regressor(true, clean_p.q, clean_p.qd, clean_p.qdd))))
+            wc = np.tile(1.0 / ls.joint_sigma, len(clean_p))
+            theta_c = np.linalg.lstsq(Wc * wc[:, None], clean_p.tau.reshape(-1) * wc, rcond=None)[0]
+            filter_bias = (theta_c - base_true) / ls.std
+            worst = int(np.argmax(np.abs(filter_bias)))
+            metrics.update(filter_bias_max_z=float(np.abs(filter_bias).max()), filter_bias_worst=bp.labels[worst])
         if base_true is not None:
             z = np.abs(ls.theta - base_true) / ls.std
             rel_ls = relative_errors(ls.theta, base_true)
@@ -171,8 +185,33 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
                   "Every other standard parameter enters only through the combinations above; the model file's "
                   "individual values for them are the consistent fit's, which follow the prior along directions the "
                   "data cannot see -- they are not identified.", ""]
+        if filter_bias is not None:
+            lines += [f"Filter bias (noise-free positions and efforts through the same filter): largest "
+                      f"{metrics['filter_bias_max_z']:.3f} SE, on `{metrics['filter_bias_worst']}`. A wider "
+                      "window lowers the noise on the derivatives but distorts the signal itself.", ""]
         plot_torques(out / "torque_prediction.png", held_p.t, tau_meas,
                      {"least squares": pred_ls, "consistent": pred_fit})
+        draws = int((config.get("coverage") or {}).get("draws", 0))
+        if draws > 0:
+            if not synthetic or noise_floor is None or not np.all(noise_floor > 0):
+                raise SystemExit(f"jaxarm-sysid: coverage.draws={draws} needs synthetic data with "
+                                 "torque_noise > 0 (the truth and the noise floor must be known)")
+            from jaxarm.sysid import coverage as cov
+
+            def draw(noise_seed):
+                d = _prepare(sd.generate_data(true, traj, duration=float(dcfg.get("duration", 20.0)),
+                                              seed=noise_seed, **common)[0], dcfg)
+                Wd = np.asarray(stacked_regressor(true, d.q, d.qd, d.qdd))
+                return np.asarray(bp.base_regressor(Wd)), d.tau.reshape(-1)
+
+            result = cov.standard_error_coverage(
+                draw, base_true, seed + 1000 + np.arange(draws), heldout_regressor=np.asarray(bp.base_regressor(Wh)),
+                heldout_tau=tau_meas, noise_floor=noise_floor, dof=true.dof, progress=progress)
+            metrics["coverage"] = cov.summary(result)
+            lines += cov.coverage_lines(result, bp.labels)
+            cov.plot_coverage(out / "coverage.png", result, title=f"{true.name}: standard errors over noise draws")
+            np.savez_compressed(out / "coverage.npz", z=result.z, seeds=result.seeds,
+                                rmse_over_noise=result.rmse_over_noise, well_excited_ok=result.well_excited_ok)
         free_robot, prior_robot = identified, theta_to_robot(true, jnp.asarray(prior_theta))
     elif estimator == "simulation_error":
         scfg = config.get("fit", {})
@@ -257,7 +296,8 @@ def main(argv=None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     args = parser.parse_args(argv)
     metrics = run(_load_config(args.config), Path(args.output) if args.output else None, progress=not args.no_progress)
-    print(json.dumps({k: v for k, v in metrics.items() if not isinstance(v, (list, dict))}, indent=2))
+    shown = {k: v for k, v in metrics.items() if not isinstance(v, (list, dict)) or k == "coverage"}
+    print(json.dumps(shown, indent=2))
     return 0
 
 

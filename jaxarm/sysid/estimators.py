@@ -329,7 +329,7 @@ def _levenberg_marquardt(residuals, x, steps, tol, desc, progress, jacobian=None
         x, mu, value, better = lm_step(x, mu)
         previous = history[-1]
         history.append(float(value))
-        bar.set_postfix(loss=f"{history[-1]:.4e}")
+        bar.set_postfix(loss=f"{history[-1]:.4e}", refresh=False)
         stalls = 0 if bool(better) and previous - history[-1] > tol * previous else stalls + 1
         if stalls >= _PATIENCE or history[-1] == 0.0:
             break
@@ -391,7 +391,7 @@ def _whitened_lbfgs(residuals, x, steps, tol, refresh, desc, progress, floor: fl
         z, state, value = update(z, state, x, P)
         previous = history[-1]
         history.append(float(value))
-        bar.set_postfix(loss=f"{history[-1]:.4e}")
+        bar.set_postfix(loss=f"{history[-1]:.4e}", refresh=False)
         stalls = 0 if previous - history[-1] > tol * previous else stalls + 1
         if stalls >= _PATIENCE or history[-1] == 0.0:
             break

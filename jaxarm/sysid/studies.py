@@ -3,10 +3,12 @@
 Run::
 
     python -m jaxarm.sysid.studies solvers   # consistent fit: LM vs whitened optax L-BFGS, two starts
-    python -m jaxarm.sysid.studies zscores [SEEDS] [DRAWS]   # PUMA 560: why fc1 sits at 3.04 SE
+    python -m jaxarm.sysid.studies zscores [SEEDS] [DRAWS]   # PUMA 560: z-scores with and without the filter
+    python -m jaxarm.sysid.studies filters   # rrpr, PUMA 560: filter window vs bias and held-out RMSE
 
-``solvers`` builds the noisy rrpr problem of ``tests/test_sysid_recovery.py`` (20 s at 1 kHz,
-1% torque noise, 1e-4 rad encoder noise, Savitzky-Golay 401/4, every 10th sample) and prints,
+``solvers`` builds the noisy rrpr problem that ``tests/test_sysid_recovery.py`` used up to
+2026-12-13 (20 s at 1 kHz, 1% torque noise, 1e-4 rad encoder noise, Savitzky-Golay 401/4, every
+10th sample; the test and the shipped configs now use a 251 window) and prints,
 per solver and start, the excess of the loss over numpy's unconstrained least-squares bound
 after 10/30/100/300/1000 iterations, the time for 1000 and the base-parameter error in
 standard-error units.
@@ -16,7 +18,14 @@ standard-error units.
 and (C) exact derivatives -- same torque noise in all three -- and prints the z-scores of
 ``fc1``, ``fv1`` and the largest over all base parameters; then, for ``DRAWS`` torque-noise draws
 (default 200) with exact derivatives, the distribution of the largest |z|. If the encoder noise
-through the filter biased ``fc1``, A would differ from C.
+through the filter biased ``fc1``, A would differ from C. (Window 401, the shipped value when
+the study was made; ``filters`` is why it changed.)
+
+``filters`` runs the shipped ``rrpr.yaml`` and ``puma560.yaml`` (seed 0, free simulation and
+coverage off) with Savitzky-Golay windows 201, 251, 301 and 401 and prints, per window, the
+filter's own bias (noise-free positions through the filter, in SE units), the largest |z| of
+the seed-0 draw, the held-out torque RMSE over the noise floor and the largest relative error of
+the well-excited parameters.
 """
 
 from __future__ import annotations
@@ -128,16 +137,41 @@ def zscores(seeds: int = 6, draws: int = 200) -> None:
           f"fraction > 3: {np.mean(largest > 3):.2f}")
 
 
+def filters(windows=(201, 251, 301, 401)) -> None:
+    from pathlib import Path
+    import tempfile
+
+    import yaml
+
+    from jaxarm.sysid.cli import run
+
+    configs = Path(__file__).resolve().parents[2] / "configs" / "sysid"
+    print("config   window  filter bias [SE] (parameter)   max|z| seed 0   held-out RMSE / noise (max)   well-excited max rel. err")
+    for name in ("rrpr", "puma560"):
+        base = yaml.safe_load((configs / f"{name}.yaml").read_text())
+        for window in windows:
+            cfg = dict(base, free_simulation={"enabled": False})
+            cfg.pop("coverage", None)
+            cfg["data"] = dict(base["data"], filter=dict(base["data"]["filter"], window=int(window)))
+            with tempfile.TemporaryDirectory() as folder:
+                m = run(cfg, output=Path(folder), progress=False)
+            rmse = max(m["rmse_over_noise"]["least squares"])
+            print(f"{name:8s} {window:6d}  {m['filter_bias_max_z']:8.3f} ({m['filter_bias_worst']:18.18s})  "
+                  f"{m['max_z']:12.2f}   {rmse:20.3f}          {m['max_rel_err_well_excited_ls']:10.4f}", flush=True)
+
+
 def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
     args = list(argv if argv is not None else sys.argv[1:])
-    if not args or args[0] not in ("solvers", "zscores"):
+    if not args or args[0] not in ("solvers", "zscores", "filters"):
         print(__doc__)
         return 2
     if args[0] == "solvers":
         solvers()
+    elif args[0] == "filters":
+        filters()
     else:
         zscores(*(int(a) for a in args[1:3]))
     return 0
