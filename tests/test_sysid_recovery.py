@@ -67,7 +67,7 @@ def _identify(robot, train):
     return W, y, bp
 
 
-@pytest.mark.parametrize("name", ["rrpr"])
+@pytest.mark.parametrize("name", ["rrpr", "puma560"])
 def test_noise_free_recovers_base_parameters(name):
     robot, train, _, _ = _problem(name, noisy=False)
     W, y, bp = _identify(robot, train)

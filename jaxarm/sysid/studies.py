@@ -125,16 +125,18 @@ def zscores(seeds: int = 6, draws: int = 200) -> None:
               f"{cols(lambda z: f'{np.abs(z).max():.2f}')} | {cols(lambda z: f'{np.sqrt(np.mean(z**2)):.2f}')}")
     tau_std = 0.01 * np.sqrt(np.mean(clean.tau**2, axis=0))
     y0 = clean.tau[kept][::decimate]
-    largest = []
+    zs = []
     for draw in range(draws):
         rng = np.random.default_rng(1000 + draw)
         y = (y0 + tau_std[None, :] * rng.standard_normal(y0.shape)).reshape(-1)
         ls = least_squares(bp.base_regressor(W_exact), y, robot.dof, weighted=True)
-        largest.append(np.abs((ls.theta - truth) / ls.std).max())
-    largest = np.array(largest)
+        zs.append((ls.theta - truth) / ls.std)
+    zs = np.array(zs)
+    largest = np.abs(zs).max(axis=1)
     print(f"{draws} torque-noise draws, exact derivatives: max|z| over {bp.count} base parameters: median "
           f"{np.median(largest):.2f}, 10/90% quantiles {np.quantile(largest, 0.1):.2f}/{np.quantile(largest, 0.9):.2f}, "
-          f"fraction > 3: {np.mean(largest > 3):.2f}")
+          f"fraction > 3: {np.mean(largest > 3):.2f}; z(fc1) mean {zs[:, fc1].mean():+.3f} spread {zs[:, fc1].std():.3f}; "
+          f"spread of z over the {bp.count}: {zs.std(axis=0).min():.3f}..{zs.std(axis=0).max():.3f}")
 
 
 def filters(windows=(201, 251, 301, 401)) -> None:
