@@ -68,6 +68,7 @@ class LeastSquaresResult:
     weighted: bool
 
 
+@jax.jit
 def _solve(W, y):
     # Normalise columns: base parameters span kg to kg m^2 and friction, so W is badly scaled.
     norms = jnp.linalg.norm(W, axis=0)
@@ -78,6 +79,7 @@ def _solve(W, y):
     return x / norms, gram_inv / (norms[:, None] * norms[None, :])
 
 
+@partial(jax.jit, static_argnums=3)
 def _joint_sigma(Wb, y, theta, dof):
     residual = (y - Wb @ theta).reshape(-1, dof)
     b = Wb.shape[1]
