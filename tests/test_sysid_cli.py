@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 import yaml
 
 import jaxarm
@@ -68,3 +69,19 @@ def test_cli_coverage_and_filter_bias(tmp_path):
     assert cov["pooled_within"]["3"] > 0.97 and 0.6 < cov["pooled_within"]["1"] < 0.78
     assert metrics["filter_bias_max_z"] < 0.3
     assert "Standard errors over 30 fresh noise draws" in (run / "report.md").read_text()
+
+
+@pytest.mark.parametrize("coverage, message", [
+    ({"draws": -1}, "coverage.draws=-1; expected a non-negative integer"),
+    ({"draws": "many"}, "coverage.draws='many'; expected a non-negative integer"),
+    ([200], "coverage=\\[200\\]; expected a mapping"),
+    ({"draws": 5}, "needs synthetic data .* data.torque_noise > 0 \\(got 0.0\\)"),
+])
+def test_cli_rejects_bad_coverage_before_any_work(tmp_path, coverage, message):
+    config = {"robot": "planar2", "data": {"duration": 1.0, "rate": 40.0}, "coverage": coverage,
+              "output": str(tmp_path / "run")}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(config))
+    with pytest.raises(SystemExit, match=message):
+        main([str(path), "--no-progress"])
+    assert not (tmp_path / "run").exists()

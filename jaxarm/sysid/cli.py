@@ -36,6 +36,25 @@ def _load_config(path):
     return config
 
 
+def _coverage_draws(config, synthetic) -> int:
+    """``coverage.draws`` validated before any work: a non-negative integer, and only where the
+    truth and the noise floor are known (synthetic data, torque noise, a least-squares estimator)."""
+    section = config.get("coverage") or {}
+    if not isinstance(section, dict):
+        raise SystemExit(f"jaxarm-sysid: coverage={section!r}; expected a mapping such as {{draws: 200}}")
+    draws = section.get("draws", 0)
+    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 0:
+        raise SystemExit(f"jaxarm-sysid: coverage.draws={draws!r}; expected a non-negative integer")
+    if draws > 0:
+        torque_noise = float(config.get("data", {}).get("torque_noise", 0.0))
+        estimator = config.get("estimator", "wls")
+        if not synthetic or torque_noise <= 0 or estimator not in ("ols", "wls"):
+            raise SystemExit(f"jaxarm-sysid: coverage.draws={draws} needs synthetic data (no data.path), "
+                             f"data.torque_noise > 0 (got {torque_noise!r}) and estimator 'ols' or 'wls' "
+                             f"(got {estimator!r}): the truth and the noise floor must be known")
+    return draws
+
+
 def _perturbed(theta, fraction, seed):
     rng = np.random.default_rng(seed)
     return np.asarray(theta) * (1.0 + fraction * rng.uniform(-1.0, 1.0, np.shape(theta)))
@@ -71,6 +90,7 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
         markdown_table, plot_convergence, plot_torques, relative_errors, torque_rmse)
 
     started = time.perf_counter()
+    draws = _coverage_draws(config, "path" not in config.get("data", {}))
     out = Path(output or config.get("output", "runs/sysid"))
     out.mkdir(parents=True, exist_ok=True)
     seed = int(config.get("seed", 0))
@@ -191,11 +211,7 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
                       "window lowers the noise on the derivatives but distorts the signal itself.", ""]
         plot_torques(out / "torque_prediction.png", held_p.t, tau_meas,
                      {"least squares": pred_ls, "consistent": pred_fit})
-        draws = int((config.get("coverage") or {}).get("draws", 0))
         if draws > 0:
-            if not synthetic or noise_floor is None or not np.all(noise_floor > 0):
-                raise SystemExit(f"jaxarm-sysid: coverage.draws={draws} needs synthetic data with "
-                                 "torque_noise > 0 (the truth and the noise floor must be known)")
             from jaxarm.sysid import coverage as cov
 
             def draw(noise_seed):
@@ -206,7 +222,8 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
 
             result = cov.standard_error_coverage(
                 draw, base_true, seed + 1000 + np.arange(draws), heldout_regressor=np.asarray(bp.base_regressor(Wh)),
-                heldout_tau=tau_meas, noise_floor=noise_floor, dof=true.dof, progress=progress)
+                heldout_tau=tau_meas, noise_floor=noise_floor, dof=true.dof, weighted=estimator == "wls",
+                progress=progress)
             metrics["coverage"] = cov.summary(result)
             lines += cov.coverage_lines(result, bp.labels)
             cov.plot_coverage(out / "coverage.png", result, title=f"{true.name}: standard errors over noise draws")

@@ -53,9 +53,10 @@ class CoverageResult:
 
 def standard_error_coverage(draw: Callable[[int], tuple], truth: np.ndarray, seeds, *,
                             heldout_regressor: np.ndarray, heldout_tau: np.ndarray,
-                            noise_floor: np.ndarray, dof: int, progress: bool = True) -> CoverageResult:
+                            noise_floor: np.ndarray, dof: int, weighted: bool = True,
+                            progress: bool = True) -> CoverageResult:
     """Run ``draw(seed) -> (Wb, y)`` (base regressor (N n, b), efforts (N n,)) for every seed and
-    fit each by WLS.
+    fit each by WLS (``weighted``) or OLS.
 
     Args:
         truth: (b,) true base parameters.
@@ -71,7 +72,7 @@ def standard_error_coverage(draw: Callable[[int], tuple], truth: np.ndarray, see
     z, well_ok, rmse = [], [], []
     for seed in tqdm(seeds, desc="coverage draws", disable=not progress):
         Wb, y = draw(int(seed))
-        ls = least_squares(Wb, y, dof, weighted=True)
+        ls = least_squares(Wb, y, dof, weighted=weighted)
         z.append((ls.theta - truth) / ls.std)
         well = ls.std / np.abs(ls.theta) < 0.01
         well_ok.append(bool(not well.any() or relative_errors(ls.theta, truth)[well].max() < 0.02))
@@ -102,7 +103,7 @@ def coverage_lines(result: CoverageResult, labels) -> list[str]:
     s = summary(result)
     d, b = s["draws"], result.z.shape[1]
     lines = [f"## Standard errors over {d} fresh noise draws", "",
-             "Same excitation, new encoder and torque noise per draw, same filter and WLS. "
+             "Same excitation, new encoder and torque noise per draw, same filter and estimator. "
              "For correct standard errors each column below is N(0, 1): mean 0, spread 1, "
              "within 1/2/3 SE in 68.3/95.4/99.73 % of draws.", "",
              "| | measured | N(0, 1) |", "|---|---|---|"]
