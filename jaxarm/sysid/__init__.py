@@ -57,6 +57,7 @@ from jaxarm.sysid.estimators import (
     theta_to_log_cholesky,
 )
 from jaxarm.sysid.report import relative_errors, torque_rmse
+from jaxarm.sysid.coverage import CoverageResult, standard_error_coverage
 
 __all__ = [
     "LINK_PARAMETER_NAMES", "JOINT_PARAMETER_NAMES", "parameter_count", "parameter_names",
@@ -70,4 +71,5 @@ __all__ = [
     "LeastSquaresResult", "least_squares", "ConsistentFit", "fit_consistent",
     "log_cholesky_to_theta", "theta_to_log_cholesky", "SimulationErrorFit",
     "fit_simulation_error", "free_simulation", "relative_errors", "torque_rmse",
+    "CoverageResult", "standard_error_coverage",
 ]
