@@ -176,9 +176,15 @@ def _fast_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ratio):
     return jnp.stack(_fast_accel_rows(robot, rows(q), rows(qd), rows(tau), limit_frequency, limit_damping_ratio))
 
 
+# The steppers take arrays (reference path) or tuples of per-joint rows (fast path, see
+# _fast_step_rows) alike: every update is a leaf-wise ``x + a * y``.
+def _add_scaled(x, a, y):
+    return jax.tree.map(lambda xi, yi: xi + a * yi, x, y)
+
+
 def _semi_implicit_euler(accel, q, qd, h):
-    qd_next = qd + h * accel(q, qd)
-    return q + h * qd_next, qd_next
+    qd_next = _add_scaled(qd, h, accel(q, qd))
+    return _add_scaled(q, h, qd_next), qd_next
 
 
 _RK4_NODES = (0.0, 0.5, 0.5, 1.0)
@@ -187,20 +193,21 @@ _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)
 
 def _rk4(accel, q, qd, h):
     """Classical RK4; the four stages run in a ``lax.scan`` so ``accel`` is compiled once
-    (unrolled, the four copies of the AD-generated dynamics quadrupled compile time)."""
-    nodes = jnp.asarray(_RK4_NODES, dtype=q.dtype)
-    weights = jnp.asarray(_RK4_WEIGHTS, dtype=q.dtype)
+    (unrolled, the four copies of the AD-generated dynamics quadrupled compile time; on the fast
+    path at batch 4096, 2026-12-13: compile 15 s -> 7 s, float32 4.0 -> 2.8 M steps/s, float64
+    unchanged -- the issue's compile budget of 10 s decides)."""
+    dtype = jax.tree.leaves(q)[0].dtype
+    coefficients = jnp.asarray([_RK4_NODES, _RK4_WEIGHTS], dtype=dtype).T
 
-    def stage(carry, coefficients):
+    def stage(carry, c):
         kq, kv, sum_q, sum_v = carry
-        node, weight = coefficients[0], coefficients[1]
-        q_s, qd_s = q + (node * h) * kq, qd + (node * h) * kv
+        q_s, qd_s = _add_scaled(q, c[0] * h, kq), _add_scaled(qd, c[0] * h, kv)
         kq, kv = qd_s, accel(q_s, qd_s)
-        return (kq, kv, sum_q + weight * kq, sum_v + weight * kv), None
+        return (kq, kv, _add_scaled(sum_q, c[1], kq), _add_scaled(sum_v, c[1], kv)), None
 
-    zeros = jnp.zeros_like(q)
-    (_, _, sum_q, sum_v), _ = jax.lax.scan(stage, (zeros, zeros, zeros, zeros), jnp.stack([nodes, weights], axis=1))
-    return q + h * sum_q, qd + h * sum_v
+    zeros = jax.tree.map(jnp.zeros_like, q)
+    (_, _, sum_q, sum_v), _ = jax.lax.scan(stage, (zeros, zeros, zeros, zeros), coefficients)
+    return _add_scaled(q, h, sum_q), _add_scaled(qd, h, sum_v)
 
 
 _STEPPERS = {"semi_implicit_euler": _semi_implicit_euler, "rk4": _rk4}
@@ -346,10 +353,6 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
 # arm-step, 10x slower than the reference path). Carrying tuples of rows through the scan leaves
 # nothing to concatenate inside the loop.
 
-def _add_scaled(x, a, y):
-    return tuple(xi + a * yi for xi, yi in zip(x, y))
-
-
 # Values from the fast scalar path; derivatives (forward and, by transposition, reverse) from the
 # reference path. Both are the same function, so the derivative is exact; but reverse-mode AD
 # *through* the scalar path yields programs that XLA:CPU needs minutes to compile (measured:
@@ -384,24 +387,7 @@ def _fast_step_rows(robot, qs, vs, t, diverged, taus, dt, limit_frequency, limit
     accel = lambda q_, v_: _fast_accel_rows(robot, q_, v_, taus, limit_frequency, limit_damping_ratio)
     h = dt / substeps
 
-    def one(q, v):
-        if integrator == "semi_implicit_euler":
-            v_next = _add_scaled(v, h, accel(q, v))
-            return _add_scaled(q, h, v_next), v_next
-        # The four RK4 stages in a scan: one compiled copy of the dynamics instead of four. Measured
-        # on rrpr at batch 4096 (2026-12-13): compile 15 s -> 7 s; float32 4.0 -> 2.8 M steps/s,
-        # float64 unchanged (1.6 M). The issue's compile budget (10 s) decides.
-        coefficients = jnp.asarray([_RK4_NODES, _RK4_WEIGHTS], dtype=q[0].dtype).T
-
-        def stage(carry, c):
-            kq, kv, sum_q, sum_v = carry
-            q_s, v_s = _add_scaled(q, c[0] * h, kq), _add_scaled(v, c[0] * h, kv)
-            kq, kv = v_s, accel(q_s, v_s)
-            return (kq, kv, _add_scaled(sum_q, c[1], kq), _add_scaled(sum_v, c[1], kv)), None
-
-        zeros = tuple(jnp.zeros_like(x) for x in q)
-        (_, _, sum_q, sum_v), _ = jax.lax.scan(stage, (zeros, zeros, zeros, zeros), coefficients)
-        return _add_scaled(q, h, sum_q), _add_scaled(v, h, sum_v)
+    one = lambda q, v: _STEPPERS[integrator](accel, q, v, h)
 
     if substeps == 1:
         q_new, v_new = one(qs, vs)
