@@ -36,6 +36,7 @@ from jaxarm.sysid.excitation import (
     random_fourier,
 )
 from jaxarm.sysid.data import (
+    add_measurement_noise,
     LogFormatError,
     SysIdData,
     estimate_derivatives,
@@ -66,7 +67,7 @@ __all__ = [
     "regressor", "stacked_regressor", "random_samples", "BaseParameters", "base_parameters",
     "FourierTrajectory", "evaluate", "random_fourier", "position_range", "limit_ratios",
     "fit_to_limits", "optimize_excitation",
-    "SysIdData", "LogFormatError", "generate_data", "tracking_gains", "load_log", "save_log",
+    "SysIdData", "LogFormatError", "generate_data", "add_measurement_noise", "tracking_gains", "load_log", "save_log",
     "estimate_derivatives", "with_derivatives",
     "LeastSquaresResult", "least_squares", "ConsistentFit", "fit_consistent",
     "log_cholesky_to_theta", "theta_to_log_cholesky", "SimulationErrorFit",

@@ -90,7 +90,9 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
         markdown_table, plot_convergence, plot_torques, relative_errors, torque_rmse)
 
     started = time.perf_counter()
-    draws = _coverage_draws(config, "path" not in config.get("data", {}))
+    dcfg = config.get("data", {})
+    synthetic = "path" not in dcfg
+    draws = _coverage_draws(config, synthetic)
     out = Path(output or config.get("output", "runs/sysid"))
     out.mkdir(parents=True, exist_ok=True)
     seed = int(config.get("seed", 0))
@@ -99,9 +101,7 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
         true = jaxarm.load_robot(config["robot"])
     for key, value in (config.get("true_overrides") or {}).items():
         true = true.replace(**{key: jnp.asarray(value, dtype=true.mass.dtype)})
-    dcfg = config.get("data", {})
     exc = config.get("excitation", {})
-    synthetic = "path" not in dcfg
     noise_floor = None
     common = dict(integrator=dcfg.get("integrator", "rk4"), substeps=int(dcfg.get("substeps", 4)))
     if synthetic:
@@ -214,9 +214,11 @@ def run(config: dict, output: Path | None = None, progress: bool = True) -> dict
         if draws > 0:
             from jaxarm.sysid import coverage as cov
 
-            def draw(noise_seed):
-                d = _prepare(sd.generate_data(true, traj, duration=float(dcfg.get("duration", 20.0)),
-                                              seed=noise_seed, **common)[0], dcfg)
+            def draw(noise_seed):  # new noise on the same noise-free log (generate_data's noise model)
+                noisy, _ = sd.add_measurement_noise(train_clean, encoder_noise=common["encoder_noise"],
+                                                    torque_noise=common["torque_noise"], seed=noise_seed,
+                                                    derivatives=common["derivatives"])
+                d = _prepare(noisy, dcfg)
                 Wd = np.asarray(stacked_regressor(true, d.q, d.qd, d.qdd))
                 return np.asarray(bp.base_regressor(Wd)), d.tau.reshape(-1)
 

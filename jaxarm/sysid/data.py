@@ -192,17 +192,34 @@ def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rat
                                     damping_ratio=tracking_damping, kp=kp, kd=kd)
         q, qd, qdd, tau = _tracking_rollout_jit(robot, traj, t, dt, kp_t, kd_t, integrator, substeps)
     q, qd, qdd, tau = (np.asarray(x, dtype=np.float64) for x in (q, qd, qdd, tau))
-    rng = np.random.default_rng(seed)
-    tau_std = torque_noise * np.sqrt(np.mean(tau**2, axis=0))
-    noisy_q = q + encoder_noise * rng.standard_normal(q.shape)
-    noisy_tau = tau + tau_std[None, :] * rng.standard_normal(tau.shape)
-    t = np.asarray(t, dtype=np.float64)
-    clean = SysIdData(t=t, q=q, tau=tau, qd=qd, qdd=qdd)
-    if derivatives == "exact":
-        noisy = SysIdData(t=t, q=noisy_q, tau=noisy_tau, qd=qd, qdd=qdd)
-    else:
-        noisy = SysIdData(t=t, q=noisy_q, tau=noisy_tau)
+    clean = SysIdData(t=np.asarray(t, dtype=np.float64), q=q, tau=tau, qd=qd, qdd=qdd)
+    noisy, tau_std = add_measurement_noise(clean, encoder_noise=encoder_noise, torque_noise=torque_noise,
+                                           seed=seed, derivatives=derivatives)
     return noisy, clean, tau_std
+
+
+def add_measurement_noise(clean: SysIdData, *, encoder_noise: float, torque_noise: float, seed: int,
+                          derivatives: str = "exact"):
+    """The noise model of ``generate_data`` on a noise-free log (same seed, same draw).
+
+    Args:
+        clean: noise-free log with ``qd``, ``qdd``.
+        encoder_noise: std of white noise added to q [rad | m]; torque_noise: std of white noise
+            added to tau, as a fraction of each joint's RMS torque; derivatives: ``"exact"`` keeps
+            the noise-free qd, qdd, ``"none"`` drops them.
+
+    Returns:
+        (noisy ``SysIdData``, per-joint torque noise std (n,)).
+    """
+    if derivatives not in ("exact", "none"):
+        raise ValueError(f"add_measurement_noise: derivatives={derivatives!r}; expected 'exact' or 'none'")
+    rng = np.random.default_rng(seed)
+    tau_std = torque_noise * np.sqrt(np.mean(clean.tau**2, axis=0))
+    noisy_q = clean.q + encoder_noise * rng.standard_normal(clean.q.shape)
+    noisy_tau = clean.tau + tau_std[None, :] * rng.standard_normal(clean.tau.shape)
+    if derivatives == "exact":
+        return SysIdData(t=clean.t, q=noisy_q, tau=noisy_tau, qd=clean.qd, qdd=clean.qdd), tau_std
+    return SysIdData(t=clean.t, q=noisy_q, tau=noisy_tau), tau_std
 
 
 def _check_arrays(origin, t, q, tau, qd, qdd, dof):
