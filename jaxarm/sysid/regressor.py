@@ -3,7 +3,8 @@
 ``Y`` is not typed in: it is the Jacobian of ``jaxarm.inverse_dynamics`` with respect to the
 parameter vector of ``jaxarm.sysid.parameters``, taken in reverse mode (``jax.jacrev``: n
 cotangents instead of the 13 n tangents of ``jax.jacfwd``, which gives the same matrix --
-``tests/test_sysid_regressor.py`` compares them -- 12x slower on the PUMA 560). Torque is linear in that vector (Atkeson, An &
+``tests/test_sysid_regressor.py`` compares them -- several times slower on the PUMA 560;
+docs/sysid.md, "Wall time"). Torque is linear in that vector (Atkeson, An &
 Hollerbach 1986), so the Jacobian does not depend on the point where it is taken; it is taken
 at ``reference_theta`` (positive masses). ``tests/test_sysid_regressor.py`` checks
 ``Y @ theta == inverse_dynamics`` and compares ``Y`` with Pinocchio's
