@@ -15,12 +15,15 @@ from automatic differentiation of the kinematics and the kinetic energy:
   the links before j);
 * ``D = d^2 T / d qd^2 = sum_k m_k Jv_k^T Jv_k + Jw_k^T I_k Jw_k + diag(armature)``, the
   Hessian of the kinetic energy of the reference module written out for T quadratic in qd;
-* ``C(q, qd) qd + g(q) = D_dot qd - dL/dq`` (Euler-Lagrange with ``qdd = 0``) in one of two
-  formulations (``FORMULATIONS``; docs/simulator.md measures both): ``"linearize"`` (default) --
-  one ``jax.linearize`` of ``q -> (D(q), V(q))`` gives ``D_dot = dD[qd]`` and its
-  ``jax.linear_transpose`` with cotangent ``(1/2 qd qd^T, -1)`` gives ``d(T - V)/dq``;
-  ``"lagrangian"`` -- forward-over-reverse AD of the row Lagrangian with velocity-propagated
-  kinematics;
+* ``C(q, qd) qd + g(q)`` in one of three formulations (``FORMULATIONS``; docs/simulator.md measures
+  each): ``"maximal"`` (default) -- the Euler-Lagrange equations in the links' maximal coordinates
+  ``x = (c_k, R_k)``, where the kinetic energy has a constant metric, so that
+  ``tau_j = sum_k m_k <dc_k/dq_j, c_k'' - g> + <dR_k/dq_j, R_k'' Sigma_k>`` with ``x''`` from one
+  forward-over-forward ``jax.jvp`` of the kinematics along ``qd`` (forward mode only; a robot with a
+  telescoping link uses ``"linearize"``); ``"linearize"`` -- ``D_dot qd - dL/dq`` from one
+  ``jax.linearize`` of ``q -> (D(q), V(q))`` (``D_dot = dD[qd]``) and its ``jax.linear_transpose`` with
+  cotangent ``(1/2 qd qd^T, -1)``; ``"lagrangian"`` -- forward-over-reverse AD of the row Lagrangian
+  with velocity-propagated kinematics;
 * an unrolled Cholesky factorisation and two triangular solves.
 
 The robot's entries are read through a ``jaxarm.structure.RobotRows`` view: entries a
@@ -192,8 +195,9 @@ def _inertia(model, k: int, qs):
     return inertia
 
 
-def _mass_matrix_scalars(model, qs):
-    """D(q) as an n x n nested tuple, the COM Jacobian columns reused by g, and V(q)."""
+def _mass_matrix_scalars(model, qs, with_columns=False):
+    """D(q) as an n x n nested tuple, the COM Jacobian columns reused by g, and V(q) (and, with
+    ``with_columns``, the link rotations and the Jacobian columns ``(dR_k/dq_j, dc_k/dq_j)``)."""
     n = model.dof
     rotations, coms, columns = _kinematics_and_jacobians(model, qs)
     # Jv[k][j] (3-tuple) and body-frame Jw[k][j] = vee(R_k^T dR_k/dq_j), for k >= j.
@@ -208,16 +212,19 @@ def _mass_matrix_scalars(model, qs):
                         _sum([_mul(R[3 * m], dR[3 * m + 2]) for m in range(3)]),
                         _sum([_mul(R[3 * m + 1], dR[3 * m]) for m in range(3)]))
     inertias = [_inertia(model, k, qs) for k in range(n)]
+    inertia_jw = [[_matvec(inertias[k], jw[k][b]) if k >= b else None for b in range(n)] for k in range(n)]
     D = [[None] * n for _ in range(n)]
     for a in range(n):
         for b in range(a, n):
             terms = [model.armature[a]] if a == b else []
             for k in range(b, n):  # link k moves with joints a and b only if k >= max(a, b)
                 terms.append(_mul(model.mass[k], _dot(jv[k][a], jv[k][b])))
-                terms.append(_dot(jw[k][a], _matvec(inertias[k], jw[k][b])))
+                terms.append(_dot(jw[k][a], inertia_jw[k][b]))
             D[a][b] = D[b][a] = _sum(terms)
     g = tuple(model.gravity[i] for i in range(3))
     V = _neg(_sum([_mul(model.mass[k], _dot(g, coms[k])) for k in range(n)]))
+    if with_columns:
+        return tuple(tuple(row) for row in D), jv, V, (rotations, columns)
     return tuple(tuple(row) for row in D), jv, V
 
 
@@ -287,21 +294,81 @@ def _bias_by_lagrangian_ad(model, qs, vs):
     return tuple(dp_dt[k] - dl_dq[k] for k in range(n))
 
 
+def _second_moment(model, k: int):
+    """``Sigma_k = int r r^T dm = 1/2 tr(I_k) 1 - I_k`` (link frame k, about the COM) as a 9-tuple, so
+    that the link's rotational kinetic energy is ``1/2 <R_k' Sigma_k, R_k'>_F``."""
+    inertia = [model.inertia[k, r, c] for r in range(3) for c in range(3)]
+    half_trace = _mul(0.5, _sum([inertia[0], inertia[4], inertia[8]]))
+    return tuple(_add(half_trace, _neg(inertia[i])) if i in (0, 4, 8) else _neg(inertia[i]) for i in range(9))
+
+
+def _bias_in_maximal_coordinates(model, qs, vs, rotations, columns):
+    """``C(q, qd) qd + g(q)`` from the Euler-Lagrange equations in maximal coordinates.
+
+    In the coordinates ``x = (c_k, R_k)`` of every link (COM and rotation, functions of q) the
+    Lagrangian has a constant metric: ``T = sum_k 1/2 m_k |c_k'|^2 + 1/2 <R_k' Sigma_k, R_k'>_F
+    (+ 1/2 armature qd^2)``, ``V = -sum_k m_k g . c_k``. With ``x' = J qd`` and ``dx'/dq_j = d/dt dx/dq_j``
+    (symmetry of second derivatives) the two ``J'``-terms of ``d/dt dT/dqd - dT/dq`` cancel, leaving
+
+        ``tau_j = sum_k m_k <dc_k/dq_j, c_k'' - g> + <dR_k/dq_j, R_k'' Sigma_k>_F``,
+
+    with ``x''`` the second time derivative of the kinematics along ``qd`` at ``qdd = 0`` (one
+    forward-over-forward pass, O(n)) and ``dx/dq_j`` the Jacobian columns D is built from. Only forward
+    mode: no derivative of D, no reverse pass, no Christoffel tensor. Needs the link's mass
+    distribution fixed in its frame (not a ``telescoping`` link).
+    """
+    n = model.dof
+    chain = _Split(lambda qs_: _chain(model, qs_, 0, *IDENTITY_ROWS)[:2])
+    along_qd = lambda qs_: jax.jvp(chain, (qs_,), (vs,))[1]
+    _, second = jax.jvp(along_qd, (qs,), (vs,))
+    rotations_dd, coms_dd = chain.rebuild(second, constant_value=0.0)
+    g = tuple(model.gravity[i] for i in range(3))
+    weighted = []  # per link: (m_k (c_k'' - g), R_k'' Sigma_k)
+    for k in range(n):
+        sigma, rdd = _second_moment(model, k), rotations_dd[k]
+        rdd_sigma = tuple(_sum([_mul(rdd[3 * r + m], sigma[3 * m + c]) for m in range(3)])
+                          for r in range(3) for c in range(3))
+        accel = tuple(_mul(model.mass[k], _add(coms_dd[k][i], _neg(g[i]))) for i in range(3))
+        weighted.append((accel, rdd_sigma))
+    bias = []
+    for j in range(n):
+        d_rot, d_com = columns[j]
+        terms = []
+        for k in range(j, n):
+            accel, rdd_sigma = weighted[k]
+            terms.append(_dot(d_com[k - j], accel))
+            terms.append(_dot(d_rot[k - j], rdd_sigma))
+        bias.append(_sum(terms))
+    return tuple(bias)
+
+
+def _dynamics_maximal(model, qs, vs):
+    D, _, _, (rotations, columns) = _mass_matrix_scalars(model, qs, with_columns=True)
+    return D, _bias_in_maximal_coordinates(model, qs, vs, rotations, columns)
+
+
 # Formulations of (D, C qd + g) tried for the fast path (docs/simulator.md measures each):
+#   "maximal" (default): D from the Jacobian columns, the bias from the Euler-Lagrange equations in the
+#              links' maximal coordinates (_bias_in_maximal_coordinates: forward mode only, O(n^2));
+#              a robot with a telescoping link uses "linearize";
 #   "linearize": D and V from the Jacobian columns, the bias from one linearize of q -> (D, V) and its
 #                transpose (the Euler-Lagrange equations through D's derivative; O(n^3) D terms);
 #   "lagrangian": D from the Jacobian columns (primal only), the bias by forward-over-reverse AD of
 #                 the row Lagrangian with velocity-propagated kinematics (_bias_by_lagrangian_ad).
-FORMULATIONS = ("lagrangian", "linearize")
-FORMULATION = "linearize"
+FORMULATIONS = ("lagrangian", "linearize", "maximal")
+FORMULATION = "maximal"
 
 
 def dynamics_rows(robot, qs, vs, formulation=None):
     """(D as an n x n nested tuple, C qd + g as an n-tuple) of one arm in rows."""
     formulation = FORMULATION if formulation is None else formulation
     model = _model(robot)
+    if formulation == "maximal" and any(model.telescoping or ()):
+        formulation = "linearize"  # a telescoping link's inertia varies in its own frame: no constant metric
     if formulation == "linearize":
         return _euler_lagrange_scalars(model, qs, vs)
+    if formulation == "maximal":
+        return _dynamics_maximal(model, qs, vs)
     if formulation != "lagrangian":
         raise ValueError(f"formulation={formulation!r}; expected one of {list(FORMULATIONS)}")
     D = _mass_matrix_scalars(model, qs)[0]
