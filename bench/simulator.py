@@ -50,7 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxarm
-from jaxarm import sim, simulator as simulator_module
+from jaxarm import _fast, sim, simulator as simulator_module
 from jaxarm.mjcf import to_mjcf
 
 MJ_INTEGRATOR = {"semi_implicit_euler": "Euler", "rk4": "RK4"}
@@ -90,7 +90,7 @@ def _programs(call, robot, simulator, dt, integrator):
         return fn, True
     if call == "Simulator":  # exactly the program Simulator.rollout runs at top level
         static = dict(structure=simulator.structure, integrator=integrator, substeps=1, robot_axis=None,
-                      keep_trajectory=False, check=True, dynamics="fast")
+                      keep_trajectory=False, check=False, dynamics="fast", formulation=simulator._formulation)
         fn = lambda r, s, u: simulator_module._rollout_fast_math.lower(r, s, u, dt, sim.DEFAULT_LIMIT_FREQUENCY,
                                                                        sim.DEFAULT_LIMIT_DAMPING_RATIO, **static)
         return fn, True
@@ -102,12 +102,12 @@ def _programs(call, robot, simulator, dt, integrator):
     raise ValueError(f"unknown call {call!r}; expected one of {list(CALLS)}")
 
 
-def bench_jax(call, robot, dtype, integrator, batch, steps, dt, repeats):
+def bench_jax(call, robot, dtype, integrator, batch, steps, dt, repeats, formulation=None):
     robot = _cast(robot, dtype)
     q0 = jnp.asarray(jaxarm.sample_configurations(robot, batch, seed=0), dtype=dtype)
     states = sim.init_state(robot, q0)
     taus = jnp.zeros((steps, batch, robot.dof), dtype)
-    simulator = jaxarm.Simulator(robot, dt=dt, integrator=integrator)
+    simulator = jaxarm.Simulator(robot, dt=dt, integrator=integrator, _formulation=formulation)
     lower, full_args = _programs(call, robot, simulator, dt, integrator)
     t0 = time.perf_counter()
     compiled = lower(robot, states, taus).compile()
@@ -165,9 +165,11 @@ def bench_mjx(robot, integrator, batch, steps, dt, repeats):
     def run(d):
         return jax.lax.scan(lambda d_, _: (mjx.step(mx, d_), None), d, None, length=steps)[0]
 
+    t0 = time.perf_counter()
     compiled = jax.jit(jax.vmap(run)).lower(data).compile()
+    compile_s = time.perf_counter() - t0
     jax.block_until_ready(compiled(data))
-    return dict(steps_per_s=batch * steps / _best_time(lambda: compiled(data), repeats))
+    return dict(steps_per_s=batch * steps / _best_time(lambda: compiled(data), repeats), compile_s=compile_s)
 
 
 def latency(robot, dtype, calls=2000):
@@ -249,6 +251,9 @@ def _main(argv=None):
     parser.add_argument("--dtypes", nargs="+", default=["float32"])
     parser.add_argument("--integrators", nargs="+", default=["semi_implicit_euler"])
     parser.add_argument("--calls", nargs="+", default=list(CALLS), choices=list(CALLS))
+    parser.add_argument("--formulations", nargs="+", default=[], choices=list(_fast.FORMULATIONS),
+                        help="also time the Simulator row with these bias formulations (jaxarm._fast; "
+                             f"default {_fast.FORMULATION!r}), each its own row")
     parser.add_argument("--generic-max-dof", type=int, default=4,
                         help="time batched_rollout (nothing folded) only up to this DOF (its compile grows "
                              "steeply: puma560 had not compiled after 20 min, issue 11)")
@@ -258,6 +263,9 @@ def _main(argv=None):
     parser.add_argument("--dt", type=float, default=1e-3)
     parser.add_argument("--nthread", type=int, default=2, help="MuJoCo rollout threads")
     parser.add_argument("--no-mjx", action="store_true")
+    parser.add_argument("--mjx-steps", type=int, default=5,
+                        help="steps per timed MJX call (MJX on CPU runs ~1e3-1e4 arm-steps/s: a 50-step call of "
+                             "4096 arms would take minutes); best of 2")
     parser.add_argument("--no-latency", action="store_true")
     parser.add_argument("--out", default="runs/bench")
     args = parser.parse_args(argv)
@@ -273,13 +281,18 @@ def _main(argv=None):
             mj = bench_mujoco(robot, integrator, args.batch, args.steps, args.dt, args.repeats, args.nthread)
             mj_c = bench_mujoco(robot, integrator, args.batch, args.steps, args.dt, args.repeats, args.nthread,
                                 constraints=True)
-            mjx_ = None if args.no_mjx else bench_mjx(robot, integrator, args.batch, args.steps, args.dt, args.repeats)
+            mjx_ = None if args.no_mjx else bench_mjx(robot, integrator, args.batch, args.mjx_steps, args.dt, 2)
+            print(f"{name} {integrator}: MuJoCo {mj['steps_per_s'] / 1e6:.3g} M steps/s, MuJoCo+c "
+                  f"{mj_c['steps_per_s'] / 1e6:.3g}, MJX " + (f"{mjx_['steps_per_s'] / 1e6:.3g}" if mjx_ else "-")
+                  + (f" (compile {mjx_['compile_s']:.0f} s)" if mjx_ else ""), flush=True)
             for dtype in args.dtypes:
-                for call in args.calls:
+                extra = [("Simulator", f) for f in args.formulations if f != _fast.FORMULATION]
+                for call, formulation in [(c, None) for c in args.calls] + extra:
                     if call == "batched_rollout" and robot.dof > args.generic_max_dof:
                         continue
                     r = bench_jax(call, robot, jnp.dtype(dtype), integrator, args.batch, args.steps, args.dt,
-                                  args.repeats)
+                                  args.repeats, formulation)
+                    call = call if formulation is None else f"{call} ({formulation} formulation)"
                     r.update(model=name, dtype=dtype, integrator=integrator, call=call, batch=args.batch,
                              mujoco_steps_per_s=mj["steps_per_s"], mujoco_constrained_steps_per_s=mj_c["steps_per_s"],
                              mjx_steps_per_s=mjx_["steps_per_s"] if mjx_ else None)

@@ -45,7 +45,7 @@ from jaxarm.kinematics import IDENTITY_ROWS, _add, _mul, compose_rows, joint_tra
 from jaxarm.robot import Robot
 from jaxarm.structure import RobotRows, RobotStructure
 
-__all__ = ["mass_matrix", "gravity_vector", "coriolis_force", "bias_force", "dynamics_terms", "cholesky_solve"]
+__all__ = ["mass_matrix", "gravity_vector", "coriolis_force", "bias_force", "dynamics_rows", "cholesky_solve"]
 
 
 _HALF_PI = 1.5707963267948966
@@ -427,8 +427,3 @@ def coriolis_force(robot, q: jax.Array, qd: jax.Array) -> jax.Array:
 def bias_force(robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """(n,) C qd + g; equals ``jaxarm.dynamics.bias_force``."""
     return _stack(_euler_lagrange_scalars(robot, _scalars(q), _scalars(qd))[1], q[0])
-
-
-def dynamics_terms(robot, q: jax.Array, qd: jax.Array):
-    """(D as an n x n nested tuple, C qd + g as an n-tuple), from one linearisation."""
-    return _euler_lagrange_scalars(robot, _scalars(q), _scalars(qd))

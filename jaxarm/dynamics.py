@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
 from jaxarm.kinematics import _vee, link_inertias, link_rotations_and_coms
+from jaxarm._shapes import check_joint_vectors
 from jaxarm.robot import Robot, SingularMassMatrixError
 
 __all__ = [
@@ -53,6 +54,7 @@ def kinetic_energy(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     Args:
         q: (n,) joint positions [rad | m]; qd: (n,) joint velocities [rad/s | m/s].
     """
+    check_joint_vectors("kinetic_energy", robot, q=q, qd=qd)
     (rotations, coms), (rotations_dot, coms_dot) = jax.jvp(
         lambda q_: link_rotations_and_coms(robot, q_), (q,), (qd,)
     )
@@ -66,17 +68,20 @@ def kinetic_energy(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
 
 def potential_energy(robot: Robot, q: jax.Array) -> jax.Array:
     """Gravitational potential energy V = -sum_i m_i g . p_ci [J] (zero at the base origin)."""
+    check_joint_vectors("potential_energy", robot, q=q)
     _, coms = link_rotations_and_coms(robot, q)
     return -jnp.sum(robot.mass * (coms @ robot.gravity))
 
 
 def lagrangian(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """L = T - V [J]."""
+    check_joint_vectors("lagrangian", robot, q=q, qd=qd)
     return kinetic_energy(robot, q, qd) - potential_energy(robot, q)
 
 
 def mass_matrix(robot: Robot, q: jax.Array) -> jax.Array:
     """(n, n) joint-space inertia matrix D(q) = d^2 T / d qd^2 (armature included)."""
+    check_joint_vectors("mass_matrix", robot, q=q)
     zero_velocity = jnp.zeros_like(q)
     momentum = jax.grad(kinetic_energy, argnums=2)
     return jax.jacfwd(momentum, argnums=2)(robot, q, zero_velocity)
@@ -87,6 +92,7 @@ def christoffel_symbols(robot: Robot, q: jax.Array) -> jax.Array:
 
     ``c_ijk = 1/2 (d d_kj / d q_i + d d_ki / d q_j - d d_ij / d q_k)`` (Spong eq. 7.54).
     """
+    check_joint_vectors("christoffel_symbols", robot, q=q)
     dD = jax.jacfwd(mass_matrix, argnums=1)(robot, q)  # dD[a, b, c] = d d_ab / d q_c
     term_i = jnp.einsum("kji->ijk", dD)  # d d_kj / d q_i
     term_j = jnp.einsum("kij->ijk", dD)  # d d_ki / d q_j
@@ -99,6 +105,7 @@ def coriolis_matrix(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
 
     With this choice ``D_dot - 2 C`` is skew-symmetric (Spong, property 7.5.1).
     """
+    check_joint_vectors("coriolis_matrix", robot, q=q, qd=qd)
     return jnp.einsum("ijk,i->kj", christoffel_symbols(robot, q), qd)
 
 
@@ -108,6 +115,7 @@ def coriolis_force(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     ``D_dot qd`` is the Jacobian-vector product of the momentum ``dT/dqd`` along ``qd``
     (Euler-Lagrange with ``qdd = 0``). Equal to ``coriolis_matrix(...) @ qd``.
     """
+    check_joint_vectors("coriolis_force", robot, q=q, qd=qd)
     momentum = lambda q_: jax.grad(kinetic_energy, argnums=2)(robot, q_, qd)
     _, d_dot_qd = jax.jvp(momentum, (q,), (qd,))
     return d_dot_qd - jax.grad(kinetic_energy, argnums=1)(robot, q, qd)
@@ -115,12 +123,14 @@ def coriolis_force(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
 
 def gravity_vector(robot: Robot, q: jax.Array) -> jax.Array:
     """(n,) generalized gravity g(q) = dV/dq [N m | N]."""
+    check_joint_vectors("gravity_vector", robot, q=q)
     return jax.grad(potential_energy, argnums=1)(robot, q)
 
 
 def friction_torque(robot: Robot, qd: jax.Array) -> jax.Array:
     """(n,) joint friction ``b qd + f_c tanh(qd / v_c)`` [N m | N] (opposes motion when subtracted);
     the one definition is ``jaxarm.physics.friction``."""
+    check_joint_vectors("friction_torque", robot, qd=qd)
     from jaxarm.physics import friction
 
     return friction(qd, robot.viscous, robot.coulomb, robot.coulomb_velocity)
@@ -128,6 +138,7 @@ def friction_torque(robot: Robot, qd: jax.Array) -> jax.Array:
 
 def bias_force(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """(n,) ``C(q, qd) qd + g(q)`` (what MuJoCo calls ``qfrc_bias``)."""
+    check_joint_vectors("bias_force", robot, q=q, qd=qd)
     return coriolis_force(robot, q, qd) + gravity_vector(robot, q)
 
 
@@ -137,6 +148,7 @@ def inverse_dynamics(robot: Robot, q: jax.Array, qd: jax.Array, qdd: jax.Array) 
     Args:
         q, qd, qdd: (n,) joint positions, velocities, accelerations.
     """
+    check_joint_vectors("inverse_dynamics", robot, q=q, qd=qd, qdd=qdd)
     return _mass_matrix_times(robot, q, qdd) + bias_force(robot, q, qd) + friction_torque(robot, qd)
 
 
@@ -168,6 +180,7 @@ def forward_dynamics(robot: Robot, q: jax.Array, qd: jax.Array, tau: jax.Array) 
             singular when it was built -- a joint that moves no inertia has no
             defined acceleration.
     """
+    check_joint_vectors("forward_dynamics", robot, q=q, qd=qd, tau=tau)
     require_nonsingular(robot)
     rhs = tau - bias_force(robot, q, qd) - friction_torque(robot, qd)
     factor = jsl.cho_factor(mass_matrix(robot, q), lower=True)

@@ -44,9 +44,8 @@ _RK4_WEIGHTS = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)
 
 def rk4(accel, q, qd, h):
     """Classical RK4; the four stages run in a ``lax.scan`` so ``accel`` is compiled once
-    (unrolled, the four copies of the AD-generated dynamics quadrupled compile time; on the fast
-    path at batch 4096, 2026-12-13: compile 15 s -> 7 s, float32 4.0 -> 2.8 M steps/s, float64
-    unchanged -- the compile budget decides)."""
+    (unrolled, the four copies of the AD-generated dynamics multiply compile time; the trade-off is
+    measured in docs/simulator.md)."""
     dtype = jax.tree.leaves(q)[0].dtype
     coefficients = jnp.asarray([_RK4_NODES, _RK4_WEIGHTS], dtype=dtype).T
 

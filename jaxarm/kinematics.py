@@ -31,6 +31,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxarm._shapes import check_joint_index, check_joint_vectors, check_scalar
 from jaxarm.robot import Robot
 
 __all__ = [
@@ -203,6 +204,8 @@ def link_transform(robot: Robot, i: int, qi: jax.Array) -> jax.Array:
     Returns:
         (4, 4) ``H_i^{i-1}``.
     """
+    check_joint_index("link_transform", robot, i)
+    check_scalar("link_transform", "qi", qi)
     return _rows_to_matrix(joint_transform_rows(robot, i, qi), robot.mass.dtype)
 
 
@@ -216,6 +219,7 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     Returns:
         (n+1, 4, 4) stack ``H_0^0 (identity), H_1^0, ..., H_n^0``.
     """
+    check_joint_vectors("forward_kinematics", robot, q=q)
     frame = jnp.eye(4, dtype=robot.mass.dtype)
     frames = [frame]
     for i in range(robot.dof):
@@ -226,11 +230,13 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
 
 def end_effector_pose(robot: Robot, q: jax.Array) -> jax.Array:
     """(4, 4) pose of the tool tip in the base frame: ``H_n^0 @ robot.tool``."""
+    check_joint_vectors("end_effector_pose", robot, q=q)
     return forward_kinematics(robot, q)[-1] @ robot.tool
 
 
 def end_effector_position(robot: Robot, q: jax.Array) -> jax.Array:
     """(3,) tool-tip position in the base frame [m]."""
+    check_joint_vectors("end_effector_position", robot, q=q)
     return end_effector_pose(robot, q)[:3, 3]
 
 
@@ -265,6 +271,7 @@ def link_rotations_and_coms(robot: Robot, q: jax.Array):
 
 def com_positions(robot: Robot, q: jax.Array) -> jax.Array:
     """(n, 3) link centres of mass in the base frame [m] (``o_ci`` of the seed)."""
+    check_joint_vectors("com_positions", robot, q=q)
     return link_rotations_and_coms(robot, q)[1]
 
 
@@ -283,6 +290,7 @@ def geometric_jacobian(robot: Robot, q: jax.Array) -> jax.Array:
     Returns:
         (6, n): rows 0-2 linear [m/rad | 1], rows 3-5 angular [1 | 0].
     """
+    check_joint_vectors("geometric_jacobian", robot, q=q)
     pose = end_effector_pose(robot, q)
     dpose = jax.jacfwd(end_effector_pose, argnums=1)(robot, q)  # (4, 4, n)
     linear = dpose[:3, 3, :]

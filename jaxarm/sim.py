@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
 from jaxarm import _fast, physics
+from jaxarm._shapes import check_joint_vectors
 from jaxarm.dynamics import bias_force, mass_matrix, require_nonsingular
 from jaxarm.integrators import (INTEGRATORS, STEPPERS, StiffLimitWarning, check_options, integrate,
                                 limit_step_amplification, warn_if_limits_unstable)
@@ -105,6 +106,7 @@ def acceleration(robot: Robot, q: jax.Array, qd: jax.Array, tau: jax.Array, *,
         structure: with ``dynamics="fast"``, a ``RobotStructure`` whose structural constants are
             folded (``jaxarm.structure``); default: nothing folded.
     """
+    check_joint_vectors("acceleration", robot, q=q, qd=qd, tau=tau)
     _check_dynamics("acceleration", dynamics, structure)
     require_nonsingular(robot)
     if dynamics == "reference":
@@ -145,13 +147,13 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
 # Values from the fast row path; derivatives (forward and, by transposition, reverse) from the
 # reference path. Both are the same function, so the derivative is exact (tested against finite
 # differences); reverse-mode AD *through* the row program yields programs that XLA:CPU needs
-# minutes to compile (measured: > 4 min for a 200-step rollout gradient on rrpr, vs ~10 s).
+# minutes to compile (docs/simulator.md).
 # The reference JVP reads every entry from the robot, structural ones included: derivatives with
 # respect to a folded entry (a zero COM component) are those of the physics, not zero.
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio):
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 7))
+def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation):
     model = structure.view(robot)
-    D, bias = _fast.dynamics_rows(model, qs, vs)
+    D, bias = _fast.dynamics_rows(model, qs, vs, formulation)
     rhs = []
     for j in range(model.dof):
         q, v = qs[j], vs[j]
@@ -164,22 +166,25 @@ def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_r
 
 
 @_accel_rows.defjvp
-def _accel_rows_jvp(structure, primals, tangents):
+def _accel_rows_jvp(structure, formulation, primals, tangents):
     robot, qs, vs, taus, w, zeta = primals
     stacked = lambda r, q, v, u, w_, z_: _reference_acceleration(r, jnp.stack(q), jnp.stack(v), jnp.stack(u), w_, z_)
     _, tangent = jax.jvp(stacked, primals, tangents)
-    return _accel_rows(structure, *primals), tuple(tangent[j] for j in range(robot.dof))
+    return _accel_rows(structure, *primals, formulation), tuple(tangent[j] for j in range(robot.dof))
 
 
-def accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio):
-    """``acceleration(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays."""
-    return _accel_rows(structure, robot, tuple(qs), tuple(vs), tuple(taus), limit_frequency, limit_damping_ratio)
+def accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation=None):
+    """``acceleration(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays (``formulation``: one
+    of ``jaxarm._fast.FORMULATIONS``, default ``_fast.FORMULATION``; for benchmarks)."""
+    return _accel_rows(structure, robot, tuple(qs), tuple(vs), tuple(taus), limit_frequency, limit_damping_ratio,
+                       formulation)
 
 
 def step_rows(structure, robot, qs, vs, t, diverged, taus, dt, limit_frequency, limit_damping_ratio, integrator,
-              substeps):
+              substeps, formulation=None):
     """``step(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays: (qs', vs', t', diverged')."""
-    accel = lambda q_, v_: accel_rows(structure, robot, q_, v_, taus, limit_frequency, limit_damping_ratio)
+    accel = lambda q_, v_: accel_rows(structure, robot, q_, v_, taus, limit_frequency, limit_damping_ratio,
+                                      formulation)
     q_new, v_new = integrate(integrator, accel, tuple(qs), tuple(vs), dt / substeps, substeps)
     (q_new, v_new), diverged = physics.guard_divergence((q_new, v_new), (tuple(qs), tuple(vs)), diverged)
     return q_new, v_new, t + dt, diverged
@@ -208,6 +213,7 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
         The next state; ``diverged`` is set (and the last finite state kept) if it became non-finite.
     """
     check_options("step", integrator, substeps)
+    check_joint_vectors("step", robot, **{"state.q": state.q, "state.qd": state.qd, "tau": tau})
     _check_dynamics("step", dynamics, structure)
     warn_if_limits_unstable("step", robot, integrator, dt, substeps, limit_frequency, limit_damping_ratio)
     if dynamics == "fast":  # the row form; stacked once, at the end
@@ -246,6 +252,10 @@ def rollout(robot: Robot, state: SimState, taus: jax.Array, dt: float, **step_op
         (final_state, trajectory) where ``trajectory`` is a ``SimState`` with a leading
         (T,) axis holding the state *after* each step.
     """
+    if jnp.ndim(taus) != 2 or jnp.shape(taus)[1] != robot.dof:
+        raise ValueError(f"rollout: taus has shape {jnp.shape(taus)}; expected (T, {robot.dof}), one row of "
+                         f"efforts per step for robot {robot.name!r} (use jax.vmap or batched_rollout for a batch)")
+
     def body(s, tau):
         s_next = step(robot, s, tau, dt, **step_options)
         return s_next, s_next

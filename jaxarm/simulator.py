@@ -65,7 +65,8 @@ class Simulator:
     def __init__(self, robot: Robot, *, dt: float | None = None, integrator: str = "semi_implicit_euler",
                  substeps: int = 1, limit_frequency: float = DEFAULT_LIMIT_FREQUENCY,
                  limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO, specialise: bool = True,
-                 exclude=(), dynamics: str = "fast", _caller: str = "Simulator", _robot_axis=None):
+                 exclude=(), dynamics: str = "fast", _caller: str = "Simulator", _robot_axis=None,
+                 _formulation: str | None = None):
         check_options(_caller, integrator, substeps)
         if dynamics not in DYNAMICS:
             raise ValueError(f"{_caller}: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
@@ -81,6 +82,7 @@ class Simulator:
         self.dt, self.integrator, self.substeps = dt, integrator, substeps
         self.limit_frequency, self.limit_damping_ratio = limit_frequency, limit_damping_ratio
         self.dynamics = dynamics
+        self._formulation = _formulation  # one of jaxarm._fast.FORMULATIONS (benchmarks); None: the default
         self._checked = None  # weakref to the last robot that passed the host check
         if dt is not None and _robot_axis is None:
             warn_if_limits_unstable(_caller, robot, integrator, dt, substeps, limit_frequency, limit_damping_ratio)
@@ -146,9 +148,12 @@ class Simulator:
         if dt is None:
             raise ValueError(f"{_caller}: dt is None; pass dt= here or to the Simulator")
         self.check(robot, robot_axis, _caller)
+        # A concrete robot was just checked on the host (once per robot object); only a traced one (inside
+        # the caller's jit) needs the in-program check that flags a mismatching structure.
+        traced_robot = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(robot))
         static = dict(structure=self.structure, integrator=self.integrator, substeps=self.substeps,
-                      robot_axis=robot_axis, keep_trajectory=keep_trajectory, check=self.specialised,
-                      dynamics=self.dynamics, one_step=_one_step)
+                      robot_axis=robot_axis, keep_trajectory=keep_trajectory, check=self.specialised and traced_robot,
+                      dynamics=self.dynamics, one_step=_one_step, formulation=self._formulation)
         args = (robot, states, taus, dt, self.limit_frequency, self.limit_damping_ratio)
         if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
             return _rollout(*args, **static)  # inside the caller's transformation: inlined
@@ -169,7 +174,7 @@ class Simulator:
 
 
 def _rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, structure, integrator, substeps,
-             robot_axis, keep_trajectory, check, dynamics, one_step=False):
+             robot_axis, keep_trajectory, check, dynamics, one_step=False, formulation=None):
     if one_step:  # Simulator.step: taus is one (B, n) slab; the leading axis is added inside the jit
         taus = taus[None]
     if dynamics == "reference":
@@ -179,7 +184,7 @@ def _rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, s
     n = structure.dof
     step_all = jax.vmap(
         lambda r, q, v, t, d, u: step_rows(structure, r, q, v, t, d, u, dt, limit_frequency, limit_damping_ratio,
-                                           integrator, substeps),
+                                           integrator, substeps, formulation),
         in_axes=(robot_axis, 0, 0, 0, 0, 0))
 
     # The scan carries one (B,) array per joint (batch-last rows), never an (n, B) array: stacking
@@ -230,5 +235,6 @@ def _reference_rollout(robot, states, taus, dt, limit_frequency, limit_damping_r
     return final, trajectory
 
 
-_STATIC = ("structure", "integrator", "substeps", "robot_axis", "keep_trajectory", "check", "dynamics", "one_step")
+_STATIC = ("structure", "integrator", "substeps", "robot_axis", "keep_trajectory", "check", "dynamics", "one_step",
+           "formulation")
 _rollout_fast_math = jax.jit(_rollout, static_argnames=_STATIC, compiler_options=FAST_MATH)

@@ -5,17 +5,16 @@ we derive both from the Lagrangian by AD, so agreement to round-off checks the
 DH -> MJCF frame mapping and our dynamics at once.
 """
 
-import importlib.resources
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxarm
-from jaxarm import sim
+from jaxarm import _fast, sim
 from jaxarm.mjcf import to_mjcf
 from jaxarm.robot import SingularMassMatrixError
+from jaxarm.structure import RobotStructure
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -23,14 +22,7 @@ DYNAMICS_TOL = 1e-9  # D and C qd + g, float64
 TRAJECTORY_TOL = 1e-8  # 1 s zero-torque trajectory, same integrator, dt = 1e-3 [rad | m]
 
 
-def _bundled(name):
-    return importlib.resources.files("jaxarm").joinpath("models", f"{name}.yaml").is_file()
-
-
-RIGID_MODELS = [
-    pytest.param(name, marks=pytest.mark.skipif(not _bundled(name), reason=f"{name}.yaml not bundled yet"))
-    for name in ("rrpr", "puma560", "stanford", "panda", "ur5e")
-]
+RIGID_MODELS = ("rrpr", "puma560", "stanford", "panda", "ur5e")
 
 
 def _load(name, coulomb=True):
@@ -59,6 +51,35 @@ def test_mass_matrix_and_bias_match_mujoco(name):
                                    err_msg=f"{name}: D vs mj_fullM at q={q}")
         np.testing.assert_allclose(np.asarray(bias(robot, q, qd)), data.qfrc_bias, rtol=0, atol=DYNAMICS_TOL,
                                    err_msg=f"{name}: C qd + g vs qfrc_bias at q={q}, qd={qd}")
+
+
+@pytest.mark.parametrize("name", RIGID_MODELS + ("so101",))
+def test_simulator_row_path_matches_mujoco(name):
+    """The equations the Simulator steps (``jaxarm._fast``, default formulation, the robot's
+    structure folded as ``Simulator(robot)`` folds it) against CRBA (``mj_fullM``) and RNEA
+    (``qfrc_bias``) on every rigid bundled arm, 7-DOF panda included."""
+    robot, model = _load(name)
+    data = mujoco.MjData(model)
+    structure = RobotStructure.of(robot)
+    rows = lambda x: tuple(x[j] for j in range(robot.dof))
+
+    @jax.jit
+    def terms(r, q, qd):
+        D, bias = _fast.dynamics_rows(structure.view(r), rows(q), rows(qd))
+        stack = lambda xs: jnp.stack([jnp.broadcast_to(jnp.asarray(x, q.dtype), ()) for x in xs])
+        return jnp.stack([stack(row) for row in D]), stack(bias)
+
+    rng = np.random.default_rng(2)
+    for q in jaxarm.sample_configurations(robot, 5, seed=4):
+        qd = rng.normal(size=robot.dof)
+        data.qpos[:], data.qvel[:] = q, qd
+        mujoco.mj_forward(model, data)
+        full = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, full)
+        D, bias = terms(robot, jnp.asarray(q), jnp.asarray(qd))
+        np.testing.assert_allclose(np.asarray(D), full, rtol=0, atol=DYNAMICS_TOL, err_msg=f"{name}: row D")
+        np.testing.assert_allclose(np.asarray(bias), data.qfrc_bias, rtol=0, atol=DYNAMICS_TOL,
+                                   err_msg=f"{name}: row C qd + g ({_fast.FORMULATION})")
 
 
 @pytest.mark.parametrize("name", RIGID_MODELS)

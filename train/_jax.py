@@ -6,10 +6,7 @@ nominal robot are folded into the compiled program, the "specialise in the open"
 ``docs/simulator.md``): a trainer is built for one task. Without domain randomisation every env
 steps the nominal robot, held once (not per env) so XLA can fold its constants; with
 randomisation (``mass_range`` etc. not ``[1, 1]``) each env carries its own plant, as in
-``jaxarm.envs.vector``. Measured on 2 shared cores (2026-12-15, load ~7, rrpr, 4096 envs, a
-50-step scan of random actions): torque mode 175 k env steps/s with the params closed over
-against 49 k with them traced; PD mode 57 k against 18 k (the PD law's ``D(q)`` and ``g(q)``
-dominate).
+``jaxarm.envs.vector``. The throughput of both forms is measured in docs/envs.md.
 
 Autoreset follows ``jaxarm.envs.vector._batch_step`` exactly (same key splits), so env ``i``
 seeded with ``s`` sees the episodes ``ReachEnv.reset(seed=s)`` would.
