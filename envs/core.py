@@ -147,10 +147,6 @@ class EnvState:
 jax.tree_util.register_dataclass(EnvState, data_fields=["sim", "robot", "target", "steps"], meta_fields=[])
 
 
-# Above this many joints the env steps with the reference dynamics by default (see make_params).
-FAST_DYNAMICS_MAX_DOF = 4
-
-
 def _range(name: str, value: Any) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (2,) or not np.all(np.isfinite(arr)) or arr[0] <= 0 or arr[1] < arr[0]:
@@ -187,10 +183,8 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
         dynamics: ``"fast"`` (the scalar row form, with the nominal robot's structure folded:
             ``jaxarm.RobotStructure``; randomised masses, inertias and friction keep its zeros) or
             ``"reference"`` (``jaxarm.dynamics``: Christoffel-free energy route, ``cho_solve``). Both are
-            the same Lagrangian (tests tie them). Default ``None``: ``"fast"`` up to
-            ``FAST_DYNAMICS_MAX_DOF`` joints, ``"reference"`` above, a static rule on the robot (not on
-            the calling context) because XLA:CPU compiles the fast form of a 6-7-DOF step for minutes
-            (panda, 2026-12-15: 227 s folded, 499 s unfolded, 11 s reference; docs/envs.md).
+            the same Lagrangian (tests tie them). Default ``None``: ``"fast"`` for every robot (a 7-DOF
+            env step compiles in ~20 s and runs ~50x the reference path's speed; docs/envs.md).
         Other arguments: see ``EnvParams``.
     """
     if not isinstance(robot, Robot):
@@ -209,7 +203,7 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
             f"effort_limit={np.asarray(robot.effort_limit).tolist()}; give finite limits or use action_mode='pd'"
         )
     if dynamics is None:
-        dynamics = "fast" if robot.dof <= FAST_DYNAMICS_MAX_DOF else "reference"
+        dynamics = "fast"
     if dynamics not in sim.DYNAMICS:
         raise ValueError(f"dynamics={dynamics!r}; expected one of {list(sim.DYNAMICS)} or None")
     dtype = robot.mass.dtype

@@ -56,6 +56,20 @@ def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id, capsys):
         env.close()
 
 
+def test_real_arm_env_steps_on_the_fast_path():
+    """A real arm from its URDF-generated model (so101, 5 DOF) gets the fast dynamics by default
+    (until 2026-12-15 arms above 4 DOF fell back to the reference path) and passes Gymnasium's checker."""
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(REACH, robot="so101")
+    assert env.unwrapped.params.dynamics == "fast"
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert np.all(np.isfinite(obs)) and np.isfinite(reward) and not info["diverged"]
+    env.close()
+
+
 @pytest.mark.parametrize("action_mode", ["torque", "pd"])
 def test_seeded_episodes_reproduce(action_mode):
     actions = np.random.default_rng(0).uniform(-1, 1, (12, 4)).astype(np.float32)
