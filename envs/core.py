@@ -7,8 +7,8 @@ arrays between host and device around these two functions.
 
 Task: put the tool tip of ``params.robot`` on a 3-D target. The target is the tip
 position of joint values drawn uniformly inside the joint limits, so it is always
-reachable (for unbounded joints the ranges of ``jaxarm.sample_configurations``:
-[-pi, pi] rad, [0, 1] m).
+reachable (for unbounded joints the ranges of ``jaxarm.joint_ranges``, which
+``jaxarm.sample_configurations`` samples in too).
 
 Observation, for ``r`` revolute and ``p`` prismatic joints (``n = r + p``), in this order:
 
@@ -63,6 +63,7 @@ import numpy as np
 
 from jaxarm import sim
 from jaxarm.dynamics import gravity_vector, mass_matrix
+from jaxarm.joint_ranges import joint_ranges
 from jaxarm.kinematics import end_effector_position, joint_placements
 from jaxarm.robot import Robot
 from jaxarm.structure import RobotStructure
@@ -241,17 +242,12 @@ def observation_size(robot: Robot) -> int:
 
 
 def sampling_limits(robot: Robot):
-    """(lower, upper), each (n,): the joint limits with unbounded sides replaced.
+    """(lower, upper), each (n,) jax arrays (traceable): the joint limits with unbounded sides replaced.
 
-    Same defaults as ``jaxarm.sample_configurations``: [-pi, pi] rad, [0, 1] m.
+    ``jaxarm.joint_ranges.joint_ranges`` (the rule ``jaxarm.sample_configurations`` samples in),
+    evaluated with ``jax.numpy`` in the robot's dtype.
     """
-    rev = jnp.asarray(robot.is_revolute)
-    lo, hi = robot.q_lower, robot.q_upper
-    default_lo = jnp.where(rev, -jnp.pi, 0.0)
-    default_hi = jnp.where(rev, jnp.pi, 1.0)
-    lo_s = jnp.where(jnp.isfinite(lo), lo, jnp.maximum(default_lo, jnp.minimum(hi, default_hi) - 1.0))
-    hi_s = jnp.where(jnp.isfinite(hi), hi, jnp.maximum(default_hi, lo_s + 1e-3))
-    return lo_s, hi_s
+    return joint_ranges(robot, xp=jnp)
 
 
 def reach_bound(robot: Robot) -> float:

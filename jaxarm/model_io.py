@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
+from jaxarm.joint_ranges import joint_ranges
 from jaxarm.robot import Robot, RobotSpecError
 
 __all__ = [
@@ -387,16 +388,14 @@ def robot_from_dict(spec: Mapping[str, Any], *, check_mass_matrix: bool = True,
 
 
 def sample_configurations(robot: Robot, count: int, seed: int = 0) -> np.ndarray:
-    """(count, n) joint positions drawn uniformly inside the limits.
+    """(count, n) float64 joint positions drawn uniformly inside ``jaxarm.joint_ranges.joint_ranges``.
 
-    Unbounded revolute joints use [-pi, pi]; unbounded prismatic joints [0, 1] m.
+    That is the joint limits, with unbounded sides replaced by the one rule in
+    ``jaxarm.joint_ranges`` (prismatic [0, 1] m; a revolute joint unbounded on both sides
+    gets [pi - 1, pi] rad, see there).
     """
     rng = np.random.default_rng(seed)
-    lower, upper = np.array(robot.q_lower), np.array(robot.q_upper)
-    default_lower = np.where(robot.is_revolute, -np.pi, 0.0)
-    default_upper = np.where(robot.is_revolute, np.pi, 1.0)
-    lower = np.where(np.isfinite(lower), lower, np.maximum(default_lower, np.minimum(upper, default_upper) - 1.0))
-    upper = np.where(np.isfinite(upper), upper, np.maximum(default_upper, lower + 1e-3))
+    lower, upper = joint_ranges(robot)
     return rng.uniform(lower, upper, size=(count, robot.dof))
 
 

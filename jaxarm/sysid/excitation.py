@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxarm.dynamics import inverse_dynamics
+from jaxarm.joint_ranges import joint_ranges
 from jaxarm.robot import Robot
 
 __all__ = [
@@ -96,13 +97,12 @@ def random_fourier(robot: Robot, harmonics: int = 5, period: float = 10.0, seed:
 
 
 def position_range(robot: Robot):
-    """(lower, upper) usable position limits; unbounded revolute joints use [-pi, pi], prismatic [0, 1] m."""
-    lower, upper = np.array(robot.q_lower, dtype=float), np.array(robot.q_upper, dtype=float)
-    default_lower = np.where(robot.is_revolute, -np.pi, 0.0)
-    default_upper = np.where(robot.is_revolute, np.pi, 1.0)
-    lower = np.where(np.isfinite(lower), lower, np.maximum(default_lower, np.minimum(upper, default_upper) - 1.0))
-    upper = np.where(np.isfinite(upper), upper, np.maximum(default_upper, lower + 1e-3))
-    return lower, upper
+    """(lower, upper) usable position limits, float64 numpy: ``jaxarm.joint_ranges.joint_ranges``.
+
+    Unbounded sides are replaced by the rule ``jaxarm.sample_configurations`` samples in (see
+    ``jaxarm.joint_ranges``); the ``margin`` of ``fit_to_limits`` applies inside this range.
+    """
+    return joint_ranges(robot)
 
 
 _batched_inverse_dynamics = jax.jit(jax.vmap(inverse_dynamics, in_axes=(None, 0, 0, 0)))
