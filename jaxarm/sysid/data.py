@@ -39,7 +39,7 @@ import numpy as np
 
 from jaxarm.dynamics import inverse_dynamics, mass_matrix
 from jaxarm.robot import Robot
-from jaxarm.sysid.excitation import FourierTrajectory, evaluate
+from jaxarm.sysid.excitation import FourierTrajectory, _batched_inverse_dynamics, evaluate
 
 __all__ = [
     "SysIdData",
@@ -153,7 +153,6 @@ def tracking_gains(robot: Robot, traj: FourierTrajectory, t, *, frequency: float
     return kp, kd
 
 
-_batched_inverse_dynamics = jax.jit(jax.vmap(inverse_dynamics, in_axes=(None, 0, 0, 0)))
 _tracking_rollout_jit = jax.jit(_tracking_rollout, static_argnums=(6, 7))
 
 

@@ -105,6 +105,7 @@ def position_range(robot: Robot):
     return joint_ranges(robot)
 
 
+# Inverse dynamics of one robot at a (T, n) batch of states, jitted; the one copy (jaxarm.sysid.data imports it).
 _batched_inverse_dynamics = jax.jit(jax.vmap(inverse_dynamics, in_axes=(None, 0, 0, 0)))
 
 
