@@ -20,6 +20,7 @@ tests skip.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from pathlib import Path
@@ -30,7 +31,9 @@ import numpy as np
 import pytest
 
 import jaxarm
+from jaxarm import _fast
 from jaxarm.robot import RobotSpecError
+from jaxarm.structure import RobotStructure
 
 pytest.importorskip("yourdfpy", reason="URDF import needs yourdfpy (pip install 'jaxarm[urdf]')")
 from jaxarm import urdf as jurdf  # noqa: E402
@@ -507,6 +510,19 @@ def _dynamic_outputs(robot, q, qd, qdd, tau):
     }
 
 
+def _row_path_outputs(structure, robot, q, qd, qdd, tau):
+    """The equations ``jaxarm.Simulator`` steps (``jaxarm._fast``, default formulation, the robot's
+    structure folded): D, C qd + g, rnea ``D qdd + C qd + g`` and aba ``D^-1 (tau - C qd - g)``."""
+    n = robot.dof
+    rows = lambda x: tuple(x[j] for j in range(n))
+    stack = lambda xs: jnp.stack([jnp.broadcast_to(jnp.asarray(x, q.dtype), ()) for x in xs])
+
+    D_rows, bias_rows = _fast.dynamics_rows(structure.view(robot), rows(q), rows(qd))
+    D, bias = jnp.stack([stack(row) for row in D_rows]), stack(bias_rows)
+    return {"D": D, "C qd + g": bias, "rnea": D @ qdd + bias,
+            "aba": stack(_fast.cholesky_solve(D_rows, rows(tau - bias)))}
+
+
 # Each group is jitted once per robot structure (robots of one structure share it through a common
 # name: panda and xarm7) and called per state. Compiling the vmapped function cost 1.5x the CPU
 # time of the unbatched one (SO-101, all quantities: 17.3 s vs 11.5 s; 2026-12-15, 2-core machine
@@ -514,6 +530,7 @@ def _dynamic_outputs(robot, q, qd, qdd, tau):
 # of CPU against 4 s for FK, D, g), so for the 5-7 joint arms it is opt-in (-m slow), as in
 # tests/test_properties.py; the 4-joint synthetic arm runs it by default.
 _GROUPS = {"kinematic": jax.jit(_kinematic_outputs), "dynamic": jax.jit(_dynamic_outputs)}
+_ROW_PATH = {}  # per robot name: the row path folds the robot's own structure (a static argument)
 _CACHE: dict = {}
 
 
@@ -581,7 +598,12 @@ def _case(name, tmp_path_factory):
 def _jaxarm(robot, states, group):
     """jaxarm's values of one output group at every state, (samples, ...) numpy arrays."""
     shared = robot.replace(name=f"urdf_{''.join(robot.joint_types)}")
-    fn = _GROUPS[group]
+    if group == "row path":  # the robot as an argument, its structure folded, as Simulator(robot) runs it
+        if robot.name not in _ROW_PATH:
+            _ROW_PATH[robot.name] = jax.jit(functools.partial(_row_path_outputs, RobotStructure.of(robot)))
+        fn, shared = _ROW_PATH[robot.name], robot
+    else:
+        fn = _GROUPS[group]
     values = [fn(shared, *(jnp.asarray(x[k]) for x in states)) for k in range(_SAMPLES)]
     return {key: np.array([np.asarray(v[key]) for v in values]) for key in values[0]}
 
@@ -598,6 +620,18 @@ def test_kinematics_mass_matrix_and_gravity_match_pinocchio(name, tmp_path_facto
     """FK of every joint frame (oMi) and of the tip frame (oMf), D (crba), g at 20 states."""
     robot, _, states, ref = _case(name, tmp_path_factory)
     _assert_matches(name, _jaxarm(robot, states, "kinematic"), ref)
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n in ("synthetic", "panda") else pytest.mark.slow)
+                                  for n in _CASES])
+def test_simulator_row_path_matches_pinocchio(name, tmp_path_factory):
+    """The simulator's equations on the published URDFs: D (crba), C qd + g (nonLinearEffects),
+    inverse (rnea) and forward (aba) dynamics at 20 states: panda.urdf and the synthetic arm by
+    default, ur5, xarm7 and so101 with ``-m slow`` (float64 compiles of the 7-DOF row program take
+    ~30 s on 2 cores; the reference path's Christoffel C, rnea and aba below are opt-in likewise)."""
+    robot, _, states, ref = _case(name, tmp_path_factory)
+    frictionless = robot.replace(viscous=jnp.zeros_like(robot.viscous), coulomb=jnp.zeros_like(robot.coulomb))
+    _assert_matches(name, _jaxarm(frictionless, states, "row path"), ref)
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "synthetic" else pytest.mark.slow)
