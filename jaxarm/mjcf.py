@@ -33,6 +33,7 @@ from xml.sax.saxutils import quoteattr
 import jax
 import numpy as np
 
+from jaxarm.inertia_order import YAML_INERTIA_ORDER, inertia6_from_matrix
 from jaxarm.kinematics import joint_placements
 from jaxarm.robot import Robot, SingularMassMatrixError
 
@@ -181,7 +182,7 @@ def to_mjcf(robot: Robot, *, timestep: float = 1e-3, integrator: str = "Euler",
                     "inertia_floor=1e-9 to add a negligible moment (it changes D by that much).")
             I = I + inertia_floor * np.eye(3)
         I = _meet_triangle_inequality(robot, i, I)
-        full = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+        full = inertia6_from_matrix(I, YAML_INERTIA_ORDER)  # MuJoCo's fullinertia: ixx iyy izz ixy ixz iyz
         lines += [
             f'{indent}<body name="link{i + 1}" {_frame_attrs(h0)}>',
             f"{indent}  {joint}",

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
+from jaxarm.inertia_order import YAML_INERTIA_ORDER, inertia6_from_matrix, inertia_matrix_from6
 from jaxarm.joint_ranges import joint_ranges
 from jaxarm.robot import Robot, RobotSpecError
 
@@ -142,12 +143,11 @@ def _vector(origin, field, value, length):
 
 
 def _inertia_matrix(origin, field, value):
-    """3x3 list, or 6 numbers [ixx, iyy, izz, ixy, ixz, iyz]."""
+    """3x3 list, or 6 numbers [ixx, iyy, izz, ixy, ixz, iyz] (``jaxarm.inertia_order.YAML_INERTIA_ORDER``)."""
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if isinstance(value, (list, tuple)) and len(value) == 6 and not isinstance(value[0], (list, tuple)):
-        ixx, iyy, izz, ixy, ixz, iyz = _vector(origin, field, value, 6)
-        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        return inertia_matrix_from6(_vector(origin, field, value, 6), YAML_INERTIA_ORDER)
     if (not isinstance(value, (list, tuple)) or len(value) != 3
             or any(not isinstance(row, (list, tuple)) or len(row) != 3 for row in value)):
         _fail(origin, field, value, "a 3x3 matrix or 6 numbers [ixx, iyy, izz, ixy, ixz, iyz]")
@@ -438,9 +438,8 @@ def robot_to_dict(robot: Robot, *, source: str | None = None) -> dict:
         x = float(x)
         return x if math.isfinite(x) else (".inf" if x > 0 else "-.inf")
 
-    def inertia6(m):
-        m = np.asarray(m, dtype=float)
-        return [float(m[0, 0]), float(m[1, 1]), float(m[2, 2]), float(m[0, 1]), float(m[0, 2]), float(m[1, 2])]
+    def inertia6(m):  # [ixx, iyy, izz, ixy, ixz, iyz], the schema's 6-number form
+        return [float(x) for x in inertia6_from_matrix(np.asarray(m, dtype=float), YAML_INERTIA_ORDER)]
 
     links = []
     for i, joint in enumerate(robot.joint_types):

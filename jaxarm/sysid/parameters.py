@@ -10,7 +10,9 @@ Layout (``p = 13 n`` entries for ``n`` joints), in this order:
 
   where ``(mx, my, mz) = m c`` (first moment, ``c`` the COM in frame i) and the inertia about
   the frame origin follows from the robot's inertia about the COM by the parallel-axis theorem
-  ``I_O = I_C + m S(c)^T S(c)`` (``S`` the skew matrix);
+  ``I_O = I_C + m S(c)^T S(c)`` (``S`` the skew matrix), its six entries in
+  ``REGRESSOR_INERTIA_ORDER`` (the upper triangle column by column; robot YAML files write
+  ``[ixx, iyy, izz, ixy, ixz, iyz]``, ``YAML_INERTIA_ORDER``; ``jaxarm.inertia_order`` converts);
 * then per joint the armature ``Ia_j`` [kg m^2 | kg], then viscous ``fv_j`` [N m s/rad | N s/m],
   then Coulomb ``fc_j`` [N m | N] (the smooth sign ``tanh(qd / v_c)`` uses the robot's fixed
   ``coulomb_velocity``, so torque stays linear in ``fc_j``).
@@ -28,10 +30,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxarm.inertia_order import (
+    REGRESSOR_INERTIA_ORDER,
+    YAML_INERTIA_ORDER,
+    inertia6_from_matrix,
+    inertia_matrix_from6,
+)
 from jaxarm.robot import Robot
 
 __all__ = [
     "LINK_PARAMETER_NAMES",
+    "REGRESSOR_INERTIA_ORDER",
+    "YAML_INERTIA_ORDER",
+    "inertia6_from_matrix",
+    "inertia_matrix_from6",
     "JOINT_PARAMETER_NAMES",
     "parameter_count",
     "parameter_names",
@@ -45,6 +57,7 @@ __all__ = [
     "reference_theta",
 ]
 
+# Entries 5..10: the inertia about the frame origin, REGRESSOR_INERTIA_ORDER upper-cased (a test checks it).
 LINK_PARAMETER_NAMES = ("m", "mx", "my", "mz", "XX", "XY", "YY", "XZ", "YZ", "ZZ")
 JOINT_PARAMETER_NAMES = ("Ia", "fv", "fc")
 
@@ -77,16 +90,13 @@ def _skew(v):
 
 
 def _inertia6(matrix):
-    """(..., 3, 3) -> (..., 6) in the order XX, XY, YY, XZ, YZ, ZZ."""
-    return jnp.stack([matrix[..., 0, 0], matrix[..., 0, 1], matrix[..., 1, 1],
-                      matrix[..., 0, 2], matrix[..., 1, 2], matrix[..., 2, 2]], axis=-1)
+    """(..., 3, 3) -> (..., 6) jax array in ``REGRESSOR_INERTIA_ORDER`` (XX, XY, YY, XZ, YZ, ZZ)."""
+    return inertia6_from_matrix(jnp.asarray(matrix), REGRESSOR_INERTIA_ORDER)
 
 
 def _inertia33(six):
-    xx, xy, yy, xz, yz, zz = (six[..., k] for k in range(6))
-    return jnp.stack([jnp.stack([xx, xy, xz], axis=-1),
-                      jnp.stack([xy, yy, yz], axis=-1),
-                      jnp.stack([xz, yz, zz], axis=-1)], axis=-2)
+    """(..., 6) in ``REGRESSOR_INERTIA_ORDER`` -> (..., 3, 3) jax array."""
+    return inertia_matrix_from6(jnp.asarray(six), REGRESSOR_INERTIA_ORDER)
 
 
 def link_parameters(mass, com, inertia_com):

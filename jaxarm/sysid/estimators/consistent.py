@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxarm.inertia_order import REGRESSOR_INERTIA_ORDER, inertia_matrix_from6
 from jaxarm.sysid.estimators import solvers
 from jaxarm.sysid.estimators.solvers import Convergence
 from jaxarm.sysid.parameters import pseudo_inertia_to_link_parameters
@@ -67,8 +68,7 @@ def link_to_log_cholesky(link10: np.ndarray, floor: float = 1e-9) -> np.ndarray:
 def _pseudo_np(link10):
     link10 = np.asarray(link10, dtype=np.float64)
     m, h = link10[0], link10[1:4]
-    xx, xy, yy, xz, yz, zz = link10[4:10]
-    inertia = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    inertia = inertia_matrix_from6(link10[4:10], REGRESSOR_INERTIA_ORDER)
     sigma = 0.5 * np.trace(inertia) * np.eye(3) - inertia
     J = np.zeros((4, 4))
     J[:3, :3], J[:3, 3], J[3, :3], J[3, 3] = sigma, h, h, m
