@@ -68,7 +68,7 @@ from jaxarm.kinematics import end_effector_position, joint_placements
 from jaxarm.robot import Robot
 from jaxarm.structure import RobotStructure
 
-__all__ = ["EnvParams", "EnvState", "make_params", "reset", "step", "observation",
+__all__ = ["EnvParams", "EnvState", "make_params", "reset", "step", "autoreset", "observation",
            "observation_size", "observation_bounds", "reach_bound", "sampling_limits", "ACTION_MODES", "OBS_LAYOUT"]
 
 ACTION_MODES = ("torque", "pd")
@@ -396,3 +396,25 @@ def step(state: EnvState, action: jax.Array, params: EnvParams):
         "action_cost": action_cost,
     }
     return observation(params, sim_next, state.target), next_state, reward, terminated, truncated, info
+
+
+def autoreset(keys, done, states, obs, reset):
+    """Fresh episodes where ``done``: (keys, states, next_obs) of a batch after one step.
+
+    Env ``i`` with ``done[i]`` gets ``reset(split[i, 1])``'s episode and the key ``split[i, 0]``
+    (``split = jax.random.split`` of its key: the split ``ReachEnv.reset`` does); the others keep
+    their key, state and observation. ``reset``: (N, 2) keys -> (obs, states) of every env.
+    Resetting costs several times a step (the key splits and draws dominate) and fixed-horizon
+    episodes end together, so it runs only on a step where some episode ended (``lax.cond``); the
+    result is the same as resetting every env and keeping the done ones.
+    """
+    def pick(a, b):
+        return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b)
+
+    def with_reset(_):
+        split = jax.vmap(jax.random.split)(keys)
+        reset_obs, fresh = reset(split[:, 1])
+        return (jnp.where(done[:, None], split[:, 0], keys), jax.tree_util.tree_map(pick, fresh, states),
+                pick(reset_obs, obs))
+
+    return jax.lax.cond(jnp.any(done), with_reset, lambda _: (keys, states, obs), None)

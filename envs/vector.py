@@ -58,16 +58,8 @@ def _batch_reset(keys, params):
 def _batch_step(keys, states, actions, params):
     TRACE_COUNTS["batch_step"] += 1
     obs, nxt, reward, terminated, truncated, info = jax.vmap(core.step, in_axes=(0, 0, None))(states, actions, params)
-    done = terminated | truncated
-    split = jax.vmap(jax.random.split)(keys)
-    reset_obs, fresh = jax.vmap(core.reset, in_axes=(0, None))(split[:, 1], params)
-    keys = jnp.where(done[:, None], split[:, 0], keys)
-
-    def pick(a, b):
-        return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b)
-
-    states = jax.tree_util.tree_map(pick, fresh, nxt)
-    next_obs = pick(reset_obs, obs)
+    keys, states, next_obs = core.autoreset(keys, terminated | truncated, nxt, obs,
+                                       lambda k: jax.vmap(core.reset, in_axes=(0, None))(k, params))
     scalars = jnp.stack([jnp.asarray(x, obs.dtype) for x in [reward, terminated, truncated] + [info[k] for k in INFO_KEYS]],
                         axis=1)  # cast first: bool and float do not promote under strict dtype promotion
     return keys, states, jnp.concatenate([next_obs, obs, scalars], axis=1)

@@ -8,7 +8,7 @@ steps the nominal robot, held once (not per env) so XLA can fold its constants; 
 randomisation (``mass_range`` etc. not ``[1, 1]``) each env carries its own plant, as in
 ``jaxarm.envs.vector``. The throughput of both forms is measured in docs/envs.md.
 
-Autoreset follows ``jaxarm.envs.vector._batch_step`` exactly (same key splits), so env ``i``
+Autoreset is ``jaxarm.envs.core.autoreset``, the function the vector envs use (same key splits), so env ``i``
 seeded with ``s`` sees the episodes ``ReachEnv.reset(seed=s)`` would.
 """
 
@@ -101,16 +101,8 @@ class BatchTask:
 
     def step(self, keys, states, actions):
         obs, nxt, reward, terminated, truncated, info = self.step_no_reset(states, actions)
-        done = terminated | truncated
-        split = jax.vmap(jax.random.split)(keys)
-        reset_obs, fresh = self._reset(split[:, 1])
-        keys = jnp.where(done[:, None], split[:, 0], keys)
-
-        def pick(a, b):
-            return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b)
-
-        states = jax.tree.map(pick, fresh, nxt)
-        return keys, states, pick(reset_obs, obs), obs, reward, terminated, truncated, info
+        keys, states, next_obs = core.autoreset(keys, terminated | truncated, nxt, obs, self._reset)
+        return keys, states, next_obs, obs, reward, terminated, truncated, info
 
 
 # --- networks: plain pytrees of (W, b) (see jax_ppo.py for why no network library) ---
