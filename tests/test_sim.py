@@ -255,8 +255,8 @@ def _loss_setup(rrpr):
     q0 = jnp.array([0.2, 0.6, 0.45, 0.1])
     qd0 = jnp.array([0.3, -0.2, 0.05, 0.5])
     steps, dt = 500, 2e-3
-    t = jnp.arange(steps)[:, None] * dt
-    taus = jaxarm.gravity_vector(robot, q0)[None, :] + 0.5 * jnp.sin(3.0 * t + jnp.arange(4)[None, :])
+    t = jnp.arange(steps, dtype=q0.dtype)[:, None] * dt  # float, so strict dtype promotion passes (conftest)
+    taus = jaxarm.gravity_vector(robot, q0)[None, :] + 0.5 * jnp.sin(3.0 * t + jnp.arange(4, dtype=q0.dtype)[None, :])
 
     def loss(q0, qd0, taus, mass):
         final, traj = sim.rollout(robot.replace(mass=mass), sim.init_state(robot, q0, qd0), taus, dt)
@@ -301,7 +301,7 @@ def test_computed_torque_error_follows_closed_form(rrpr):
     w = 10.0
     params = controllers.gains(robot, w**2)  # kd = 2 w: critical damping
     dt, steps = 5e-4, 1000
-    t = jnp.arange(steps) * dt
+    t = jnp.arange(steps, dtype=robot.mass.dtype) * dt
     centre = jnp.array([0.2, 0.4, 0.45, 0.0])
     amp = jnp.array([0.3, 0.2, 0.05, 0.5])
     ref = controllers.Reference(
