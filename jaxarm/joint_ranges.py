@@ -7,21 +7,23 @@ joint, an unbounded prismatic stroke). Whatever samples joint positions or needs
 for revolute joints and ``[0, 1]`` m for prismatic joints (``DEFAULT_REVOLUTE_RANGE``,
 ``DEFAULT_PRISMATIC_RANGE``) it replaces
 
-* an infinite lower side by ``max(dl, min(q_upper, du) - ONE_SIDED_WIDTH)``, then
+* an infinite lower side by ``min(dl, min(q_upper, du) - ONE_SIDED_WIDTH)``, then
 * an infinite upper side by ``max(du, lower + MIN_WIDTH)`` (``lower`` as replaced above).
 
 Finite limits are kept as they are; there is no margin here (callers that keep away from the
 limits, such as ``jaxarm.sysid.fit_to_limits``'s ``margin``, apply it to the returned range).
 
-What that gives (it is the expression the three former copies shared, kept unchanged):
+What that gives:
 
-* a prismatic joint unbounded on both sides: ``[0, 1]`` m;
-* a revolute joint unbounded on both sides: ``[pi - 1, pi]`` rad (e.g. every joint of the
-  ``rrpr_seed`` model), **not** the ``[-pi, pi]`` the former copies' docstrings promised:
-  the ``max`` of the lower-side rule picks ``du - 1`` over ``dl``;
-* only the lower side unbounded: the width-1 range below ``min(q_upper, du)``, but never below
-  ``dl`` (so a finite ``q_upper`` below ``dl`` gives ``lower > upper``);
+* a joint unbounded on both sides: the default range, ``[-pi, pi]`` rad (a continuous joint's
+  full turn) or ``[0, 1]`` m;
+* only the lower side unbounded: from ``dl`` (or ``ONE_SIDED_WIDTH`` below ``q_upper`` where that is
+  lower) up to ``q_upper``;
 * only the upper side unbounded: up to ``du``, or ``MIN_WIDTH`` above a lower limit beyond it.
+
+Until 2026-12-16 the three former copies took ``max`` in the lower-side rule, which gave a revolute
+joint unbounded on both sides ``[pi - 1, pi]`` (every joint of ``rrpr_seed``) and a finite
+``q_upper`` below ``dl`` an empty range.
 """
 
 from __future__ import annotations
@@ -58,6 +60,6 @@ def joint_ranges(robot, xp=np):
     default_lower = xp.where(revolute, DEFAULT_REVOLUTE_RANGE[0], DEFAULT_PRISMATIC_RANGE[0])
     default_upper = xp.where(revolute, DEFAULT_REVOLUTE_RANGE[1], DEFAULT_PRISMATIC_RANGE[1])
     lower = xp.where(xp.isfinite(lower), lower,
-                     xp.maximum(default_lower, xp.minimum(upper, default_upper) - ONE_SIDED_WIDTH))
+                     xp.minimum(default_lower, xp.minimum(upper, default_upper) - ONE_SIDED_WIDTH))
     upper = xp.where(xp.isfinite(upper), upper, xp.maximum(default_upper, lower + MIN_WIDTH))
     return lower, upper

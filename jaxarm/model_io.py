@@ -392,7 +392,7 @@ def sample_configurations(robot: Robot, count: int, seed: int = 0) -> np.ndarray
 
     That is the joint limits, with unbounded sides replaced by the one rule in
     ``jaxarm.joint_ranges`` (prismatic [0, 1] m; a revolute joint unbounded on both sides
-    gets [pi - 1, pi] rad, see there).
+    gets [-pi, pi] rad, see there).
     """
     rng = np.random.default_rng(seed)
     lower, upper = joint_ranges(robot)

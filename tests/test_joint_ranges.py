@@ -33,16 +33,19 @@ def test_finite_limits_are_kept_and_every_user_calls_the_rule():
 
 
 def test_unbounded_sides():
-    """The rule as documented in ``jaxarm.joint_ranges`` (a revolute joint unbounded on both sides
-    gets [pi - 1, pi], not [-pi, pi]; kept as the former copies had it)."""
+    """The rule as documented in ``jaxarm.joint_ranges``: a revolute joint unbounded on both sides
+    gets the full turn [-pi, pi] (the former copies gave [pi - 1, pi]); a finite upper limit below
+    -pi still gives a non-empty range."""
     inf = math.inf
     robot = _with_limits(jaxarm.load_robot("rrpr"),  # joints R R P R
                          [-inf, -inf, -inf, 0.5], [inf, 0.5, inf, inf])
     lower, upper = joint_ranges(robot)
-    np.testing.assert_allclose(lower, [math.pi - 1.0, -0.5, 0.0, 0.5], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(lower, [-math.pi, -math.pi, 0.0, 0.5], rtol=0, atol=1e-15)
     np.testing.assert_allclose(upper, [math.pi, 0.5, 1.0, math.pi], rtol=0, atol=1e-15)
     traced = jax.jit(lambda r: joint_ranges(r, xp=jnp))(robot)
     np.testing.assert_array_equal(np.asarray(traced[0]), lower)
     np.testing.assert_array_equal(np.asarray(traced[1]), upper)
     beyond = _with_limits(robot, [-inf, 4.0, -inf, -inf], [inf, inf, inf, inf])
     assert joint_ranges(beyond)[1][1] == 4.0 + 1e-3  # MIN_WIDTH above a lower limit past pi
+    below = _with_limits(robot, [-inf, -inf, -inf, -inf], [-4.0, inf, inf, inf])
+    assert tuple(joint_ranges(below)[0][:1]) == (-5.0,)  # ONE_SIDED_WIDTH below an upper limit past -pi
