@@ -197,7 +197,7 @@ def _inertia(model, k: int, qs):
 
 def _mass_matrix_scalars(model, qs, with_columns=False):
     """D(q) as an n x n nested tuple, the COM Jacobian columns reused by g, and V(q) (and, with
-    ``with_columns``, the link rotations and the Jacobian columns ``(dR_k/dq_j, dc_k/dq_j)``)."""
+    ``with_columns``, the Jacobian columns ``(dR_k/dq_j, dc_k/dq_j)``)."""
     n = model.dof
     rotations, coms, columns = _kinematics_and_jacobians(model, qs)
     # Jv[k][j] (3-tuple) and body-frame Jw[k][j] = vee(R_k^T dR_k/dq_j), for k >= j.
@@ -224,7 +224,7 @@ def _mass_matrix_scalars(model, qs, with_columns=False):
     g = tuple(model.gravity[i] for i in range(3))
     V = _neg(_sum([_mul(model.mass[k], _dot(g, coms[k])) for k in range(n)]))
     if with_columns:
-        return tuple(tuple(row) for row in D), jv, V, (rotations, columns)
+        return tuple(tuple(row) for row in D), jv, V, columns
     return tuple(tuple(row) for row in D), jv, V
 
 
@@ -294,15 +294,15 @@ def _bias_by_lagrangian_ad(model, qs, vs):
     return tuple(dp_dt[k] - dl_dq[k] for k in range(n))
 
 
-def _second_moment(model, k: int):
+def _second_moment(model, k: int, qs):
     """``Sigma_k = int r r^T dm = 1/2 tr(I_k) 1 - I_k`` (link frame k, about the COM) as a 9-tuple, so
     that the link's rotational kinetic energy is ``1/2 <R_k' Sigma_k, R_k'>_F``."""
-    inertia = [model.inertia[k, r, c] for r in range(3) for c in range(3)]
+    inertia = _inertia(model, k, qs)
     half_trace = _mul(0.5, _sum([inertia[0], inertia[4], inertia[8]]))
     return tuple(_add(half_trace, _neg(inertia[i])) if i in (0, 4, 8) else _neg(inertia[i]) for i in range(9))
 
 
-def _bias_in_maximal_coordinates(model, qs, vs, rotations, columns):
+def _bias_in_maximal_coordinates(model, qs, vs, columns):
     """``C(q, qd) qd + g(q)`` from the Euler-Lagrange equations in maximal coordinates.
 
     In the coordinates ``x = (c_k, R_k)`` of every link (COM and rotation, functions of q) the
@@ -325,7 +325,7 @@ def _bias_in_maximal_coordinates(model, qs, vs, rotations, columns):
     g = tuple(model.gravity[i] for i in range(3))
     weighted = []  # per link: (m_k (c_k'' - g), R_k'' Sigma_k)
     for k in range(n):
-        sigma, rdd = _second_moment(model, k), rotations_dd[k]
+        sigma, rdd = _second_moment(model, k, qs), rotations_dd[k]
         rdd_sigma = tuple(_sum([_mul(rdd[3 * r + m], sigma[3 * m + c]) for m in range(3)])
                           for r in range(3) for c in range(3))
         accel = tuple(_mul(model.mass[k], _add(coms_dd[k][i], _neg(g[i]))) for i in range(3))
@@ -343,8 +343,8 @@ def _bias_in_maximal_coordinates(model, qs, vs, rotations, columns):
 
 
 def _dynamics_maximal(model, qs, vs):
-    D, _, _, (rotations, columns) = _mass_matrix_scalars(model, qs, with_columns=True)
-    return D, _bias_in_maximal_coordinates(model, qs, vs, rotations, columns)
+    D, _, _, columns = _mass_matrix_scalars(model, qs, with_columns=True)
+    return D, _bias_in_maximal_coordinates(model, qs, vs, columns)
 
 
 # Formulations of (D, C qd + g) tried for the fast path (docs/simulator.md measures each):

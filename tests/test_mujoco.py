@@ -25,6 +25,15 @@ TRAJECTORY_TOL = 1e-8  # 1 s zero-torque trajectory, same integrator, dt = 1e-3 
 RIGID_MODELS = ("rrpr", "puma560", "stanford", "panda", "ur5e")
 
 
+def _crba_rnea(model, data, q, qd):
+    """MuJoCo's D (``mj_fullM``) and ``C qd + g`` (``qfrc_bias``) at (q, qd)."""
+    data.qpos[:], data.qvel[:] = q, qd
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    return full, data.qfrc_bias.copy()
+
+
 def _load(name, coulomb=True):
     robot = jaxarm.load_robot(name)
     if not coulomb:
@@ -43,13 +52,10 @@ def test_mass_matrix_and_bias_match_mujoco(name):
     bias = jax.jit(jaxarm.bias_force)
     for q in jaxarm.sample_configurations(robot, 5, seed=1):
         qd = rng.normal(size=robot.dof)
-        data.qpos[:], data.qvel[:] = q, qd
-        mujoco.mj_forward(model, data)
-        full = np.zeros((model.nv, model.nv))
-        mujoco.mj_fullM(model, data, full)
+        full, qfrc_bias = _crba_rnea(model, data, q, qd)
         np.testing.assert_allclose(np.asarray(mass_matrix(robot, q)), full, rtol=0, atol=DYNAMICS_TOL,
                                    err_msg=f"{name}: D vs mj_fullM at q={q}")
-        np.testing.assert_allclose(np.asarray(bias(robot, q, qd)), data.qfrc_bias, rtol=0, atol=DYNAMICS_TOL,
+        np.testing.assert_allclose(np.asarray(bias(robot, q, qd)), qfrc_bias, rtol=0, atol=DYNAMICS_TOL,
                                    err_msg=f"{name}: C qd + g vs qfrc_bias at q={q}, qd={qd}")
 
 
@@ -72,13 +78,10 @@ def test_simulator_row_path_matches_mujoco(name):
     rng = np.random.default_rng(2)
     for q in jaxarm.sample_configurations(robot, 5, seed=4):
         qd = rng.normal(size=robot.dof)
-        data.qpos[:], data.qvel[:] = q, qd
-        mujoco.mj_forward(model, data)
-        full = np.zeros((model.nv, model.nv))
-        mujoco.mj_fullM(model, data, full)
+        full, qfrc_bias = _crba_rnea(model, data, q, qd)
         D, bias = terms(robot, jnp.asarray(q), jnp.asarray(qd))
         np.testing.assert_allclose(np.asarray(D), full, rtol=0, atol=DYNAMICS_TOL, err_msg=f"{name}: row D")
-        np.testing.assert_allclose(np.asarray(bias), data.qfrc_bias, rtol=0, atol=DYNAMICS_TOL,
+        np.testing.assert_allclose(np.asarray(bias), qfrc_bias, rtol=0, atol=DYNAMICS_TOL,
                                    err_msg=f"{name}: row C qd + g ({_fast.FORMULATION})")
 
 
