@@ -23,7 +23,7 @@ demo: $(STAMP)
 	$(BIN)/python -m jaxarm.train configs/quick.yaml run_dir=runs/quick-$(shell date +%Y%m%d-%H%M%S)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 -q
+	$(BIN)/python -m pytest -n 2 --dist loadscope --no-loadscope-reorder -q
 
 check-install:
 	PY=$(PY) bash scripts/check_fresh_install.sh

@@ -18,6 +18,34 @@ not been run strict.
 
 import os
 
+# The suite checks results, not speed, and most of its time is XLA compiling the many small programs
+# it builds once each. These flags change how fast XLA:CPU compiles, not what it computes:
+# LLVM -O0 without its expensive passes, and the classic elemental emitters instead of the newer
+# fusion emitters, which compile the row path's wide fusions slowly. Measured 2026-12-17 on the
+# batched-rollout, Pinocchio CRBA and check_grads tests: 188 s -> 140 s (LLVM flags) -> 93 s (both);
+# the panda row-path-vs-Pinocchio test 41 s -> 24 s from the emitters alone. Single-threaded Eigen
+# runs the tiny batched dots of the vmapped reference dynamics without a thread-pool hand-off per
+# dot (20 chained batch-128 4x4 products: 2.4 ms -> 0.07 ms; a reference rollout 253 -> 134 ms;
+# with 2 xdist workers on 2 cores there is no idle core to hand off to anyway). The benchmarks, which
+# time speed, never run under these flags. Set before jax starts its backend (on first use);
+# subprocesses started by the tests inherit them. Flags the user set come first.
+_TEST_XLA_FLAGS = ("--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true "
+                   "--xla_cpu_use_fusion_emitters=false --xla_cpu_multi_thread_eigen=false")
+os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_TEST_XLA_FLAGS}".strip()
+
+# `make test` hands whole modules to the two xdist workers (--dist loadscope: a module's cached
+# fixtures and compiled programs are built once, not once per worker) in collection order
+# (--no-loadscope-reorder). The longest modules go first, so that neither worker is left running
+# one of them alone at the end (measured 2026-12-17; test_float32's one subprocess takes ~3 min).
+_LONGEST_FIRST = ("test_float32.py", "test_train_jax.py", "test_sim.py", "test_sysid_recovery.py",
+                  "test_mujoco.py", "test_gradients.py", "test_urdf.py", "test_layering.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
+
+
 # No compilation cache by default. A per-run cache (empty at the start of each run, shared by the
 # xdist workers) was tried on 2026-12-16 and removed: it saved repeats on the env tests (174 s ->
 # 98-132 s) but writing every executable cost more elsewhere (test_float32 171 s -> 245 s; the
