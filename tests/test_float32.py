@@ -41,10 +41,11 @@ _SCRIPT = textwrap.dedent(r'''
         q = jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=2)[0], jnp.float32)
         qd = jnp.asarray(rng.normal(size=robot.dof) * 0.3, jnp.float32)
         qdd = jnp.asarray(rng.normal(size=robot.dof), jnp.float32)
-        D = np.asarray(jax.jit(jaxarm.mass_matrix)(robot, q))
+        # one program per model (compiling three costs ~2x as much)
+        D, Y, tau = jax.jit(lambda r, q, qd, qdd: (jaxarm.mass_matrix(r, q), regressor(r, q, qd, qdd),
+                                                   jaxarm.inverse_dynamics(r, q, qd, qdd)))(robot, q, qd, qdd)
+        D = np.asarray(D)
         row["D_dtype"] = str(D.dtype)
-        Y = jax.jit(regressor)(robot, q, qd, qdd)
-        tau = jax.jit(jaxarm.inverse_dynamics)(robot, q, qd, qdd)
         row["regressor_err"] = float(jnp.max(jnp.abs(Y @ robot_to_theta(robot) - tau)) / jnp.max(jnp.abs(tau)))
         if not robot.singular_joints:
             state = jaxarm.init_state(robot, q)

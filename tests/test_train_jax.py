@@ -29,7 +29,7 @@ progress_bar: false
 ALGOS = {
     "jax.PPO": "n_envs: 128\ntotal_timesteps: 153600\n"
                "algo_kwargs: {n_steps: 20, n_epochs: 8, n_minibatches: 4, learning_rate: 0.003, gamma: 0.9, net_arch: [64, 64]}\n",
-    "jax.APG": "n_envs: 128\ntotal_timesteps: 102400\n"
+    "jax.APG": "n_envs: 64\ntotal_timesteps: 51200\n"
                "algo_kwargs: {learning_rate: 0.003, net_arch: [64, 64]}\n",
 }
 
@@ -61,7 +61,8 @@ def test_jitted_trainer_learns_and_writes_its_run_folder(tmp_path, algo):
         learned = evaluate(lambda obs, batch: policy(obs), config["env_id"], kw, n_targets=64)
         rnd = evaluate(random_policy(0), config["env_id"], kw, n_targets=64)
     # The same held-out targets for both: a learned IK map must be far closer than random actions.
-    # Measured 2026-12-15: PPO 0.48 m, APG 1.06 m against random 2.22 m.
+    # Measured 2026-12-15: PPO 0.48 m, APG 1.06 m against random 2.22 m (APG then with 128 envs; 64 since
+    # 2026-12-17, to halve its share of the suite).
     ratio = 0.5 if algo == "jax.PPO" else 0.6
     assert learned["distance_mean"] < ratio * rnd["distance_mean"], (learned["distance_mean"], rnd["distance_mean"])
     if algo == "jax.PPO":  # APG's 40 updates shrink the distances but do not yet reach the 20 cm threshold

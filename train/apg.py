@@ -134,7 +134,7 @@ class APG:
         keys = jax.random.split(k, self.n_envs)
         stats = state["obs_stats"]
         (loss, (final_d, all_obs)), grads = jax.value_and_grad(self.rollout_loss, has_aux=True)(state["actor"], stats, keys)
-        gnorm = optax.global_norm(grads)
+        gnorm = optax.tree.norm(grads)
         # A non-finite gradient (a diverged rollout) skips the step instead of poisoning the weights.
         finite = jnp.isfinite(gnorm)
         grads = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), grads)
