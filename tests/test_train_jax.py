@@ -80,7 +80,7 @@ def test_jitted_trainer_config_errors(tmp_path):
         _config(tmp_path, "jax.PPO", "total_timesteps=10000")
     with pytest.raises(ConfigError, match="not options of jax.PPO"):
         _config(tmp_path, "jax.PPO", "algo_kwargs.batch_size=64")
-    with pytest.raises(ConfigError, match="must be a multiple of n_envs \\* horizon = 2560"):
+    with pytest.raises(ConfigError, match="must be a multiple of n_envs \\* horizon = 1280"):
         _config(tmp_path, "jax.APG", "total_timesteps=10000")
     with pytest.raises(ConfigError, match="truncation=-1"):
         _config(tmp_path, "jax.APG", "algo_kwargs.truncation=-1")
