@@ -42,12 +42,13 @@ def rollout_rows(robot_name: str, batch: int, steps: int, dt: float = 5e-3):
     for dynamics in ("fast", "reference"):
         structure = RobotStructure.of(robot) if dynamics == "fast" else None
 
-        def loss(u, dynamics=dynamics, structure=structure):
-            final = jax.vmap(lambda s, u_: sim.rollout(robot, s, u_, dt, dynamics=dynamics, structure=structure)[0])
+        # The robot is an argument, as users pass it (a closed-over robot would be constant-folded).
+        def loss(model, u, dynamics=dynamics, structure=structure):
+            final = jax.vmap(lambda s, u_: sim.rollout(model, s, u_, dt, dynamics=dynamics, structure=structure)[0])
             return jnp.sum(final(states, u).q ** 2)
 
-        for what, fn in (("forward", jax.jit(loss)), ("gradient", jax.jit(jax.grad(loss)))):
-            first, per_call = _time(fn, taus)
+        for what, fn in (("forward", jax.jit(loss)), ("gradient", jax.jit(jax.grad(loss, argnums=1)))):
+            first, per_call = _time(fn, robot, taus)
             rows.append((f"{robot_name} rollout, {dynamics}, {what}", first, per_call))
     return rows
 

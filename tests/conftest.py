@@ -36,7 +36,8 @@ os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_TEST_XLA_FLAGS}"
 # `make test` hands whole modules to the two xdist workers (--dist loadscope: a module's cached
 # fixtures and compiled programs are built once, not once per worker) in collection order
 # (--no-loadscope-reorder). The longest modules go first, so that neither worker is left running
-# one of them alone at the end (measured 2026-12-17; test_float32's one subprocess takes ~3 min).
+# one of them alone at the end (2026-12-17: test_float32's one subprocess took 2.3 min in the suite,
+# before it was cut to one program per model).
 _LONGEST_FIRST = ("test_float32.py", "test_train_jax.py", "test_sim.py", "test_sysid_recovery.py",
                   "test_mujoco.py", "test_gradients.py", "test_urdf.py", "test_layering.py")
 
