@@ -8,7 +8,7 @@ BIN     := $(VENV)/bin
 TORCH   ?= torch==2.13.0
 STAMP   := $(VENV)/.installed
 
-.PHONY: demo test venv check-install clean
+.PHONY: demo test test-extended venv check-install clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -24,6 +24,11 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --dist loadscope --no-loadscope-reorder -q
+
+# The checks `make test` makes once, repeated on more models, integrators and solvers, and the long
+# statistical ones (marker `extended`); CI runs them after `make test`.
+test-extended: $(STAMP)
+	$(BIN)/python -m pytest -n 2 --dist loadscope --no-loadscope-reorder -q -m "extended and not slow"
 
 check-install:
 	PY=$(PY) bash scripts/check_fresh_install.sh

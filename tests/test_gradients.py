@@ -60,7 +60,9 @@ _FUNCTIONS = {
 }
 
 
-@pytest.mark.parametrize("fname", list(_FUNCTIONS))
+# forward_dynamics chains D, C qd and g; each part alone is checked with -m extended.
+@pytest.mark.parametrize("fname", [pytest.param(f, marks=() if f == "forward_dynamics" else pytest.mark.extended)
+                                   for f in _FUNCTIONS])
 def test_check_grads_wrt_state_and_mass_inertia_com(robot, state, fname):
     f, args = _wrt_state_and_parameters(robot, state, _FUNCTIONS[fname])
     # First order: what sysid and trajectory optimisation use; second order is checked below

@@ -29,7 +29,8 @@ _RTOL = 1e-9
 _ATOL = 1e-9
 _SAMPLES = 20
 _MODIFIED = "stanford_as_modified_dh"
-_MODELS = ["puma560", "stanford", "rrpr", _MODIFIED]
+_MODELS = ["puma560", pytest.param("stanford", marks=pytest.mark.extended), "rrpr",
+           pytest.param(_MODIFIED, marks=pytest.mark.extended)]  # the Stanford arm: -m extended
 
 
 def _load(name: str) -> jaxarm.Robot:

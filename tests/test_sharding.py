@@ -34,10 +34,7 @@ SCRIPT = textwrap.dedent("""
     ref_final, ref_traj = sim.batched_rollout(robot, one_device(states), one_device(taus), 1e-3)
     np.testing.assert_allclose(np.asarray(final.q), np.asarray(ref_final.q), rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(traj.qd), np.asarray(ref_traj.qd), rtol=0, atol=1e-12)
-    # and the reference dynamics (vmap of rollout) on one device, batch-first like the simulator
-    vmapped = jax.jit(jax.vmap(lambda s, u: sim.rollout(robot, s, u, 1e-3, dynamics="reference"), in_axes=(0, 1)))
-    exp_final, exp_traj = vmapped(one_device(states), one_device(taus))
-    np.testing.assert_allclose(np.asarray(traj.q), np.asarray(exp_traj.q), rtol=0, atol=1e-10)
+    # (batched_rollout itself equals vmap of the reference rollout: tests/test_sim.py)
 
     # a second call (new values, same shapes and mesh) reuses the compiled program
     from jaxarm import simulator as simulator_module

@@ -196,38 +196,51 @@ def test_vmap_over_states_and_robots_equals_loop(rrpr):
     assert not np.allclose(over_robots.qd[0], over_robots.qd[3])
 
 
-def test_batched_rollout_equals_vmapped_rollout(rrpr):
-    """The batched simulator (batch-last, its own FAST_MATH jit) is vmap(rollout) of the reference
-    dynamics, per-arm robots included: a layout and compiler change only."""
+def _batched_case(rrpr):
     batch, steps = 5, 12
     q0 = jnp.asarray(jaxarm.sample_configurations(rrpr, batch, seed=8))
     qd0 = jnp.asarray(np.random.default_rng(8).normal(size=(batch, 4)))
     taus = jnp.asarray(5 * np.random.default_rng(9).normal(size=(steps, batch, 4))).at[3, 1, 0].set(jnp.nan)
-    states = sim.init_state(rrpr, q0, qd0)
-    robots = jax.vmap(lambda s: rrpr.replace(mass=rrpr.mass * s))(jnp.linspace(0.5, 2.0, batch))
-    for robot, axis in ((rrpr, None), (robots, 0)):
-        expected_final, expected = jax.jit(jax.vmap(
-            lambda r, s, u: sim.rollout(r, s, u, 2e-3, dynamics="reference"),
-            in_axes=(axis, 0, 1)))(robot, states, taus)
-        final, trajectory = sim.batched_rollout(robot, states, taus, 2e-3, robot_axis=axis)
-        np.testing.assert_array_equal(final.diverged, [False, True, False, False, False])  # the NaN torque
-        chex.assert_trees_all_close(final, expected_final, rtol=1e-10, atol=1e-10)
-        chex.assert_trees_all_close(trajectory, expected, rtol=1e-10, atol=1e-10)
-        if axis is None:
-            final_only, nothing = sim.batched_rollout(robot, states, taus, 2e-3, keep_trajectory=False)
-            assert nothing is None
-            chex.assert_trees_all_close(final_only, expected_final, rtol=1e-10, atol=1e-10)
-    # RK4 with sub-steps (the row path's stage and sub-step scans), one shared robot.
+    return sim.init_state(rrpr, q0, qd0), taus
+
+
+def test_batched_rollout_equals_vmapped_rollout(rrpr):
+    """The batched simulator (batch-last, its own FAST_MATH jit) is vmap(rollout) of the reference
+    dynamics: a layout and compiler change only."""
+    states, taus = _batched_case(rrpr)
+    expected_final, expected = jax.jit(jax.vmap(
+        lambda s, u: sim.rollout(rrpr, s, u, 2e-3, dynamics="reference"), in_axes=(0, 1)))(states, taus)
+    final, trajectory = sim.batched_rollout(rrpr, states, taus, 2e-3)
+    np.testing.assert_array_equal(final.diverged, [False, True, False, False, False])  # the NaN torque
+    chex.assert_trees_all_close(final, expected_final, rtol=1e-10, atol=1e-10)
+    chex.assert_trees_all_close(trajectory, expected, rtol=1e-10, atol=1e-10)
+    final_only, nothing = sim.batched_rollout(rrpr, states, taus, 2e-3, keep_trajectory=False)
+    assert nothing is None
+    chex.assert_trees_all_close(final_only, expected_final, rtol=1e-10, atol=1e-10)
+    with pytest.raises(ValueError, match=r"taus has shape \(12, 4, 4\); expected \(T, 5, 4\)"):
+        sim.batched_rollout(rrpr, states, taus[:, :4], 2e-3)
+    with pytest.raises(ValueError, match="integrator='euler'"):
+        sim.batched_rollout(rrpr, states, taus, 2e-3, integrator="euler")
+
+
+@pytest.mark.extended
+def test_batched_rollout_with_per_arm_robots_and_rk4_equals_vmapped_rollout(rrpr):
+    """The same with one robot per arm (robot_axis=0), and RK4 with sub-steps (the row path's stage
+    and sub-step scans) with one shared robot."""
+    states, taus = _batched_case(rrpr)
+    robots = jax.vmap(lambda s: rrpr.replace(mass=rrpr.mass * s))(jnp.linspace(0.5, 2.0, states.q.shape[0]))
+    expected_final, expected = jax.jit(jax.vmap(
+        lambda r, s, u: sim.rollout(r, s, u, 2e-3, dynamics="reference"), in_axes=(0, 0, 1)))(robots, states, taus)
+    final, trajectory = sim.batched_rollout(robots, states, taus, 2e-3, robot_axis=0)
+    np.testing.assert_array_equal(final.diverged, [False, True, False, False, False])
+    chex.assert_trees_all_close(final, expected_final, rtol=1e-10, atol=1e-10)
+    chex.assert_trees_all_close(trajectory, expected, rtol=1e-10, atol=1e-10)
     options = dict(integrator="rk4", substeps=2)
     expected_final, expected = jax.jit(jax.vmap(
         lambda s, u: sim.rollout(rrpr, s, u, 2e-3, dynamics="reference", **options), in_axes=(0, 1)))(states, taus)
     final, trajectory = sim.batched_rollout(rrpr, states, taus, 2e-3, **options)
     chex.assert_trees_all_close(final, expected_final, rtol=1e-10, atol=1e-10)
     chex.assert_trees_all_close(trajectory, expected, rtol=1e-10, atol=1e-10)
-    with pytest.raises(ValueError, match=r"taus has shape \(12, 4, 4\); expected \(T, 5, 4\)"):
-        sim.batched_rollout(rrpr, states, taus[:, :4], 2e-3)
-    with pytest.raises(ValueError, match="integrator='euler'"):
-        sim.batched_rollout(rrpr, states, taus, 2e-3, integrator="euler")
 
 
 def test_no_recompile_across_parameter_changes(rrpr):

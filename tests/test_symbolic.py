@@ -79,6 +79,9 @@ PLACEMENT = {
 }
 DICTS = {"modified3": MODIFIED, "placement3": PLACEMENT}
 MODELS = ("rrpr_seed", "rrpr", "planar2", "modified3", "placement3")
+# the seed arm, Spong's planar arm and a placement (URDF-style) model by default; the others -m extended
+PARAMS = [pytest.param(n, marks=() if n in ("rrpr_seed", "planar2", "placement3") else pytest.mark.extended)
+          for n in MODELS]
 
 
 @functools.lru_cache(maxsize=None)
@@ -117,7 +120,7 @@ def random_state(rng, robot):
     return q, rng.normal(0.0, 1.5, robot.dof)
 
 
-@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("name", PARAMS)
 def test_symbolic_equals_ad_at_random_parameters_and_states(name):
     """Every inertial parameter symbolic: D, C, g and c_ijk at 20 random (parameters, q, qd)."""
     robot0 = robot_for(name)

@@ -67,7 +67,7 @@ def _identify(robot, train):
     return W, y, bp
 
 
-@pytest.mark.parametrize("name", ["rrpr", "puma560"])
+@pytest.mark.parametrize("name", ["rrpr", pytest.param("puma560", marks=pytest.mark.extended)])
 def test_noise_free_recovers_base_parameters(name):
     robot, train, _, _ = _problem(name, noisy=False)
     W, y, bp = _identify(robot, train)
@@ -112,6 +112,7 @@ def test_wls_covariance_is_that_of_its_own_weights(noisy_rrpr):
     np.testing.assert_allclose(ls.std, np.sqrt(np.diag(own)), rtol=2e-3)
 
 
+@pytest.mark.extended  # 300 WLS fits (~40 s); test_noisy_wls_within_standard_errors checks one draw by default
 def test_wls_standard_errors_are_calibrated(noisy_rrpr):
     """Over 300 torque-noise draws on a fixed regressor, each parameter's error in units of its
     reported SE has unit spread and no offset: the SE mean what they say (the 3-SE criterion of
@@ -143,7 +144,7 @@ def _loss_lower_bound(W, y, weights, dof):
     return np.sum((R @ x - c) ** 2) / np.sum((w * y) ** 2)
 
 
-@pytest.mark.parametrize("solver", ["lm", "lbfgs", "optimistix_lm"])
+@pytest.mark.parametrize("solver", ["lm", pytest.param("lbfgs", marks=pytest.mark.extended), "optimistix_lm"])
 def test_consistent_fit_is_physical_and_as_accurate_as_least_squares(noisy_rrpr, solver):
     if solver == "optimistix_lm":
         pytest.importorskip("optimistix")

@@ -52,7 +52,7 @@ def _torques(robot, samples):
     return np.asarray(_batched_inverse_dynamics(robot, qs, qds, qdds)).reshape(-1)
 
 
-@pytest.mark.parametrize("name", ["planar2", "rrpr", "rrpr_seed", "puma560"])
+@pytest.mark.parametrize("name", ["planar2", "rrpr", pytest.param("rrpr_seed", marks=pytest.mark.extended), "puma560"])
 def test_regressor_times_parameters_is_inverse_dynamics(regressors, name):
     robot, samples, W = regressors[name]
     tau = _torques(robot, samples)
@@ -60,7 +60,7 @@ def test_regressor_times_parameters_is_inverse_dynamics(regressors, name):
                                err_msg=f"{name}: Y theta != inverse_dynamics")
 
 
-@pytest.mark.parametrize("name", ["planar2", "rrpr_seed", "puma560"])
+@pytest.mark.parametrize("name", ["planar2", "rrpr_seed", pytest.param("puma560", marks=pytest.mark.extended)])
 def test_regressor_equals_forward_mode_jacobian(regressors, name):
     """The regressor is built in reverse mode; jax.jacfwd of the inverse dynamics in the
     parameters gives the same matrix."""

@@ -82,7 +82,9 @@ def test_only_a_change_of_structure_retraces():
 F32_EPS = float(np.finfo(np.float32).eps)  # 1.19e-7
 
 
-@pytest.mark.parametrize("name", ["rrpr", pytest.param("puma560", marks=pytest.mark.slow)])
+# -m extended: test_float32 runs every bundled model in float32 by default (D against MuJoCo to 1e-4)
+@pytest.mark.parametrize("name", [pytest.param("rrpr", marks=pytest.mark.extended),
+                                  pytest.param("puma560", marks=pytest.mark.slow)])
 def test_float32_agrees_with_float64(name):
     if name not in jaxarm.list_robots():
         pytest.skip(f"bundled model {name!r} not there yet")

@@ -615,20 +615,27 @@ def _assert_matches(name, out, ref):
         assert err <= _RTOL * scale, f"{name} {key}: max error {err:.3g} vs scale {scale:.3g}"
 
 
-@pytest.mark.parametrize("name", list(_CASES))
+# panda.urdf and the synthetic arm by default; ur5, xarm7 and so101 with -m extended
+_DEFAULT_CASES = ("panda", "synthetic")
+_BY_DEFAULT = [pytest.param(n, marks=() if n in _DEFAULT_CASES else pytest.mark.extended) for n in _CASES]
+
+
+@pytest.mark.parametrize("name", _BY_DEFAULT)
 def test_kinematics_mass_matrix_and_gravity_match_pinocchio(name, tmp_path_factory):
     """FK of every joint frame (oMi) and of the tip frame (oMf), D (crba), g at 20 states."""
     robot, _, states, ref = _case(name, tmp_path_factory)
     _assert_matches(name, _jaxarm(robot, states, "kinematic"), ref)
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n in ("synthetic", "panda") else pytest.mark.slow)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "synthetic" else
+                                               pytest.mark.extended if n == "panda" else pytest.mark.slow)
                                   for n in _CASES])
 def test_simulator_row_path_matches_pinocchio(name, tmp_path_factory):
     """The simulator's equations on the published URDFs: D (crba), C qd + g (nonLinearEffects),
-    inverse (rnea) and forward (aba) dynamics at 20 states: panda.urdf and the synthetic arm by
-    default, ur5, xarm7 and so101 with ``-m slow`` (float64 compiles of the 7-DOF row program take
-    ~30 s on 2 cores; the reference path's Christoffel C, rnea and aba below are opt-in likewise)."""
+    inverse (rnea) and forward (aba) dynamics at 20 states: the synthetic arm by default, panda.urdf
+    with ``-m extended`` (test_mujoco checks the panda's row path by default), ur5, xarm7 and so101
+    with ``-m slow`` (float64 compiles of the 7-DOF row program take ~20-30 s on 2 cores; the
+    reference path's Christoffel C, rnea and aba below are opt-in likewise)."""
     robot, _, states, ref = _case(name, tmp_path_factory)
     frictionless = robot.replace(viscous=jnp.zeros_like(robot.viscous), coulomb=jnp.zeros_like(robot.coulomb))
     _assert_matches(name, _jaxarm(frictionless, states, "row path"), ref)
@@ -644,7 +651,7 @@ def test_coriolis_bias_and_dynamics_match_pinocchio(name, tmp_path_factory):
     _assert_matches(name, out, ref)
 
 
-@pytest.mark.parametrize("name", list(_CASES))
+@pytest.mark.parametrize("name", _BY_DEFAULT)
 def test_limits_and_friction_match_pinocchios_parse(name, tmp_path_factory):
     robot, model, _, _ = _case(name, tmp_path_factory)
     continuous = np.array([model.joints[j].nq == 2 for j in range(1, model.njoints)])
