@@ -139,7 +139,7 @@ def test_symbolic_equals_ad_at_random_parameters_and_states(name):
         assert_close(f"c_ijk {tag}", funcs["christoffel"](q, qd, p), ad["c"])
 
 
-@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("name", PARAMS)
 def test_numeric_parameters_are_the_robots(name):
     """No symbolic parameter: the robot's own numbers, made exact, give jaxarm's D, C, g."""
     robot = robot_for(name)
