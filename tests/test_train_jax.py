@@ -29,7 +29,7 @@ progress_bar: false
 ALGOS = {
     "jax.PPO": "n_envs: 128\ntotal_timesteps: 153600\n"
                "algo_kwargs: {n_steps: 20, n_epochs: 8, n_minibatches: 4, learning_rate: 0.003, gamma: 0.9, net_arch: [64, 64]}\n",
-    "jax.APG": "n_envs: 64\ntotal_timesteps: 51200\n"
+    "jax.APG": "n_envs: 32\ntotal_timesteps: 25600\n"
                "algo_kwargs: {learning_rate: 0.003, net_arch: [64, 64]}\n",
 }
 
@@ -61,8 +61,9 @@ def test_jitted_trainer_learns_and_writes_its_run_folder(tmp_path, algo):
         learned = evaluate(lambda obs, batch: policy(obs), config["env_id"], kw, n_targets=64)
         rnd = evaluate(random_policy(0), config["env_id"], kw, n_targets=64)
     # The same held-out targets for both: a learned IK map must be far closer than random actions.
-    # Measured 2026-12-15: PPO 0.48 m, APG 1.06 m against random 2.22 m (APG then with 128 envs; 64 since
-    # 2026-12-17, to halve its share of the suite).
+    # Measured 2026-12-15: PPO 0.48 m, APG 1.06 m against random 2.22 m (APG then with 128 envs). APG
+    # since 2026-12-17: 32 envs, 40 updates, 1.04 m against 2.22 m (ratio 0.47), 44 s alone; each update
+    # is ~1 s of back-propagation through the simulator (docs/simulator.md, "What gradients cost").
     ratio = 0.5 if algo == "jax.PPO" else 0.6
     assert learned["distance_mean"] < ratio * rnd["distance_mean"], (learned["distance_mean"], rnd["distance_mean"])
     if algo == "jax.PPO":  # APG's 40 updates shrink the distances but do not yet reach the 20 cm threshold
@@ -80,7 +81,7 @@ def test_jitted_trainer_config_errors(tmp_path):
         _config(tmp_path, "jax.PPO", "total_timesteps=10000")
     with pytest.raises(ConfigError, match="not options of jax.PPO"):
         _config(tmp_path, "jax.PPO", "algo_kwargs.batch_size=64")
-    with pytest.raises(ConfigError, match="must be a multiple of n_envs \\* horizon = 1280"):
+    with pytest.raises(ConfigError, match="must be a multiple of n_envs \\* horizon = 640"):
         _config(tmp_path, "jax.APG", "total_timesteps=10000")
     with pytest.raises(ConfigError, match="truncation=-1"):
         _config(tmp_path, "jax.APG", "algo_kwargs.truncation=-1")
