@@ -17,13 +17,13 @@ import pytest
 import jaxarm
 from jaxarm import _fast, dynamics, sim
 from jaxarm.structure import RobotStructure
+from tiers import tiered
 
 FAST_TOL = 1e-10  # float64, absolute, on D [kg m^2], C qd, g [N m]
 # The 6-DOF models take ~1 min each to compile both paths on 2 cores: opt-in (-m slow). rrpr_seed
 # (rrpr with the seed's link-3 inertia axis) with -m extended.
-_MARKS = {"puma560": [pytest.mark.slow], "stanford": [pytest.mark.slow], "rrpr_seed": [pytest.mark.extended]}
-MODELS = [pytest.param(name, marks=_MARKS.get(name, []))
-          for name in ("rrpr", "rrpr_seed", "planar2", "puma560", "stanford") if name in jaxarm.list_robots()]
+MODELS = tiered(("rrpr", "rrpr_seed", "planar2", "puma560", "stanford"), ("rrpr", "planar2"), rest=pytest.mark.slow,
+                marks={"rrpr_seed": pytest.mark.extended})
 
 
 def _load(name):

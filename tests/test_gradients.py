@@ -16,6 +16,7 @@ import pytest
 from jax.test_util import check_grads
 
 import jaxarm
+from tiers import tiered
 
 EPS = float(np.finfo(np.float64).resolution) ** (1 / 3)  # 1e-5
 TOL = dict(atol=1e-6, rtol=1e-6)
@@ -61,8 +62,7 @@ _FUNCTIONS = {
 
 
 # forward_dynamics chains D, C qd and g; each part alone is checked with -m extended.
-@pytest.mark.parametrize("fname", [pytest.param(f, marks=() if f == "forward_dynamics" else pytest.mark.extended)
-                                   for f in _FUNCTIONS])
+@pytest.mark.parametrize("fname", tiered(_FUNCTIONS, ("forward_dynamics",)))
 def test_check_grads_wrt_state_and_mass_inertia_com(robot, state, fname):
     f, args = _wrt_state_and_parameters(robot, state, _FUNCTIONS[fname])
     # First order: what sysid and trajectory optimisation use; second order is checked below

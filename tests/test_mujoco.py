@@ -15,6 +15,7 @@ from jaxarm import _fast, sim
 from jaxarm.mjcf import to_mjcf
 from jaxarm.robot import SingularMassMatrixError
 from jaxarm.structure import RobotStructure
+from tiers import tiered
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -24,10 +25,6 @@ TRAJECTORY_TOL = 1e-8  # 1 s zero-torque trajectory, same integrator, dt = 1e-3 
 
 RIGID_MODELS = ("rrpr", "puma560", "stanford", "panda", "ur5e")
 DEFAULT_SUITE_MODELS = ("rrpr", "panda")  # the seed arm and a 7-DOF real arm; the rest: -m extended
-
-
-def _models(names):
-    return [pytest.param(n, marks=() if n in DEFAULT_SUITE_MODELS else pytest.mark.extended) for n in names]
 
 
 def _crba_rnea(model, data, q, qd):
@@ -47,7 +44,7 @@ def _load(name, coulomb=True):
     return robot, model
 
 
-@pytest.mark.parametrize("name", _models(RIGID_MODELS))
+@pytest.mark.parametrize("name", tiered(RIGID_MODELS, DEFAULT_SUITE_MODELS))
 def test_mass_matrix_and_bias_match_mujoco(name):
     robot, model = _load(name)
     data = mujoco.MjData(model)
@@ -64,7 +61,7 @@ def test_mass_matrix_and_bias_match_mujoco(name):
                                    err_msg=f"{name}: C qd + g vs qfrc_bias at q={q}, qd={qd}")
 
 
-@pytest.mark.parametrize("name", _models(RIGID_MODELS + ("so101",)))
+@pytest.mark.parametrize("name", tiered(RIGID_MODELS + ("so101",), DEFAULT_SUITE_MODELS))
 def test_simulator_row_path_matches_mujoco(name):
     """The equations the Simulator steps (``jaxarm._fast``, default formulation, the robot's
     structure folded as ``Simulator(robot)`` folds it) against CRBA (``mj_fullM``) and RNEA
@@ -90,7 +87,7 @@ def test_simulator_row_path_matches_mujoco(name):
                                    err_msg=f"{name}: row C qd + g ({_fast.FORMULATION})")
 
 
-@pytest.mark.parametrize("name", _models(RIGID_MODELS))
+@pytest.mark.parametrize("name", tiered(RIGID_MODELS, DEFAULT_SUITE_MODELS))
 def test_zero_torque_trajectory_matches_mujoco_euler(name):
     """1 s of free motion, MuJoCo ``Euler`` (eulerdamp off) vs our semi-implicit Euler.
 

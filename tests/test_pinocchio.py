@@ -22,6 +22,7 @@ import pytest
 
 import jaxarm
 from pin_reference import dh_frame_ids, pinocchio_model
+from tiers import tiered
 
 # Absolute + relative: |jaxarm - pin| <= _ATOL + _RTOL |pin|. Torques here are O(1-100) N m, so
 # this is ~1e-9 relative on the large entries; float64 round-off is ~1e-14.
@@ -29,8 +30,7 @@ _RTOL = 1e-9
 _ATOL = 1e-9
 _SAMPLES = 20
 _MODIFIED = "stanford_as_modified_dh"
-_MODELS = ["puma560", pytest.param("stanford", marks=pytest.mark.extended), "rrpr",
-           pytest.param(_MODIFIED, marks=pytest.mark.extended)]  # the Stanford arm: -m extended
+_MODELS = tiered(["puma560", "stanford", "rrpr", _MODIFIED], ("puma560", "rrpr"))  # the Stanford arm: -m extended
 
 
 def _load(name: str) -> jaxarm.Robot:

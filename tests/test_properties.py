@@ -18,7 +18,7 @@ import jaxarm
 
 # Physical models: every bundled one except the seed reproduction (whose D is singular).
 # puma560 / stanford are added by another change; they are tested once their YAML exists.
-_EXPECTED_LATER = ("puma560", "stanford")
+_REQUIRED = ("puma560", "stanford")  # swept even if list_robots() lost them: loading then fails
 N_POINTS = 8
 
 
@@ -31,9 +31,9 @@ def _physical_params():
     model's tests on one worker under ``pytest -n 2 --dist loadgroup`` (one compilation).
     """
     params = []
-    for name in sorted((set(jaxarm.list_robots()) - {"rrpr_seed"}) | set(_EXPECTED_LATER)):
+    for name in sorted((set(jaxarm.list_robots()) - {"rrpr_seed"}) | set(_REQUIRED)):
         marks = [pytest.mark.xdist_group(f"properties-{name}")]
-        if name in jaxarm.list_robots() and jaxarm.load_robot(name, check_mass_matrix=False).dof > 4:
+        if jaxarm.load_robot(name, check_mass_matrix=False).dof > 4:
             marks.append(pytest.mark.slow)
         params.append(pytest.param(name, marks=marks, id=name))
     return params
@@ -43,12 +43,6 @@ PHYSICAL = _physical_params()
 
 # float64 tolerances, relative to the norm of the quantities compared.
 _RTOL = 1e-10
-
-
-def _load_physical(name):
-    if name not in jaxarm.list_robots():
-        pytest.skip(f"bundled model {name!r} not there yet")
-    return jaxarm.load_robot(name)
 
 
 def _random_state(robot, count, seed):
@@ -92,7 +86,7 @@ _batched_pose = jax.jit(jax.vmap(jaxarm.end_effector_pose, in_axes=(None, 0)))
 
 @pytest.fixture(scope="module", params=PHYSICAL)
 def evaluated(request):
-    robot = _with_friction(_load_physical(request.param))
+    robot = _with_friction(jaxarm.load_robot(request.param))
     q, qd, tau = _random_state(robot, N_POINTS, seed=7)
     out = {k: np.asarray(v) for k, v in _batched_quantities(robot, q, qd, tau).items()}
     return request.param, robot, np.asarray(q), np.asarray(qd), np.asarray(tau), out

@@ -24,6 +24,7 @@ import sympy as sp
 import jaxarm
 from jaxarm import symbolic
 from jaxarm.derive import main
+from tiers import tiered
 
 RTOL = 1e-10
 N_SAMPLES = 20
@@ -80,8 +81,7 @@ PLACEMENT = {
 DICTS = {"modified3": MODIFIED, "placement3": PLACEMENT}
 MODELS = ("rrpr_seed", "rrpr", "planar2", "modified3", "placement3")
 # the seed arm, Spong's planar arm and a placement (URDF-style) model by default; the others -m extended
-PARAMS = [pytest.param(n, marks=() if n in ("rrpr_seed", "planar2", "placement3") else pytest.mark.extended)
-          for n in MODELS]
+PARAMS = tiered(MODELS, ("rrpr_seed", "planar2", "placement3"))
 
 
 @functools.lru_cache(maxsize=None)

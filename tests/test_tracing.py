@@ -86,8 +86,6 @@ F32_EPS = float(np.finfo(np.float32).eps)  # 1.19e-7
 @pytest.mark.parametrize("name", [pytest.param("rrpr", marks=pytest.mark.extended),
                                   pytest.param("puma560", marks=pytest.mark.slow)])
 def test_float32_agrees_with_float64(name):
-    if name not in jaxarm.list_robots():
-        pytest.skip(f"bundled model {name!r} not there yet")
     rng = np.random.default_rng(4)
     robot64 = jaxarm.load_robot(name)
     q = jaxarm.sample_configurations(robot64, 4, seed=4)

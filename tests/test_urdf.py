@@ -38,6 +38,7 @@ from jaxarm.structure import RobotStructure
 pytest.importorskip("yourdfpy", reason="URDF import needs yourdfpy (pip install 'jaxarm[urdf]')")
 from jaxarm import urdf as jurdf  # noqa: E402
 from jaxarm.urdf import LockedJointWarning, load_urdf, urdf_to_dict  # noqa: E402
+from tiers import tiered  # noqa: E402
 
 _RTOL = 1e-9
 _SAMPLES = 20
@@ -616,8 +617,7 @@ def _assert_matches(name, out, ref):
 
 
 # panda.urdf and the synthetic arm by default; ur5, xarm7 and so101 with -m extended
-_DEFAULT_CASES = ("panda", "synthetic")
-_BY_DEFAULT = [pytest.param(n, marks=() if n in _DEFAULT_CASES else pytest.mark.extended) for n in _CASES]
+_BY_DEFAULT = tiered(_CASES, ("panda", "synthetic"))
 
 
 @pytest.mark.parametrize("name", _BY_DEFAULT)
@@ -627,9 +627,8 @@ def test_kinematics_mass_matrix_and_gravity_match_pinocchio(name, tmp_path_facto
     _assert_matches(name, _jaxarm(robot, states, "kinematic"), ref)
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "synthetic" else
-                                               pytest.mark.extended if n == "panda" else pytest.mark.slow)
-                                  for n in _CASES])
+@pytest.mark.parametrize("name", tiered(_CASES, ("synthetic",), rest=pytest.mark.slow,
+                                        marks={"panda": pytest.mark.extended}))
 def test_simulator_row_path_matches_pinocchio(name, tmp_path_factory):
     """The simulator's equations on the published URDFs: D (crba), C qd + g (nonLinearEffects),
     inverse (rnea) and forward (aba) dynamics at 20 states: the synthetic arm by default, panda.urdf
@@ -641,8 +640,7 @@ def test_simulator_row_path_matches_pinocchio(name, tmp_path_factory):
     _assert_matches(name, _jaxarm(frictionless, states, "row path"), ref)
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "synthetic" else pytest.mark.slow)
-                                  for n in _CASES])
+@pytest.mark.parametrize("name", tiered(_CASES, ("synthetic",), rest=pytest.mark.slow))
 def test_coriolis_bias_and_dynamics_match_pinocchio(name, tmp_path_factory):
     """C (computeCoriolisMatrix: the Christoffel one), C qd + g (nonLinearEffects), rnea, aba."""
     robot, _, states, ref = _case(name, tmp_path_factory)
