@@ -28,7 +28,10 @@ practical peak). MuJoCo: ``mujoco.rollout`` (``--nthread``, default 2) on ``jaxa
 without joint ranges and ``frictionloss`` (``MuJoCo``) and with them (``MuJoCo+c``: its constraint
 solver, the physics jaxarm runs), same dt and integrator; the ratio column uses the faster of the
 two. MJX: ``mujoco.mjx`` (jit, vmap, scan) on the unconstrained model (``--no-mjx`` skips it).
-Latency: one ``Simulator.step`` of one arm from Python vs ``mujoco.mj_step``.
+Latency (``--latency-only`` for just these): one step of one arm from Python, state fed back --
+``Simulator.step`` (the pure function, a ``SimState`` in and out), ``Stepper.step`` followed by
+reading ``stepper.q`` (the state kept on the device, as ``mj_step`` keeps ``mjData``), a trivial
+jitted call (the floor of any jitted call on the machine) and ``mujoco.mj_step``.
 
 ``main`` runs inside ``jax.enable_x64(True)`` (a scoped context) so float64 rows exist; importing
 this file changes nothing in JAX's configuration.
@@ -172,35 +175,64 @@ def bench_mjx(robot, integrator, batch, steps, dt, repeats):
     return dict(steps_per_s=batch * steps / _best_time(lambda: compiled(data), repeats), compile_s=compile_s)
 
 
-def latency(robot, dtype, calls=2000):
-    """Seconds per call (best of three medians) of ``Simulator.step`` on one arm from Python, state fed back."""
+def _interleaved_medians(calls: dict, rounds=10, per_round=200) -> dict:
+    """Seconds per call (median) of each ``calls[name]()``, the calls taken in turns -- ``rounds`` rounds
+    of ``per_round`` calls each -- so that every figure sees the same moments of this machine (its
+    speed drifts by tens of percent within minutes); one warm-up call each first."""
+    for call in calls.values():
+        call()
+    times = {name: [] for name in calls}
+    for _ in range(rounds):
+        for name, call in calls.items():
+            for _ in range(per_round):
+                t0 = time.perf_counter()
+                call()
+                times[name].append(time.perf_counter() - t0)
+    return {name: float(np.median(t)) for name, t in times.items()}
+
+
+def _one_arm(robot, dtype):
     robot = _cast(robot, dtype)
-    simulator = jaxarm.Simulator(robot, dt=1e-3)
     state = sim.init_state(robot, jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=0), dtype=dtype))
-    tau = jnp.zeros((1, robot.dof), dtype)
-    state = jax.block_until_ready(simulator.step(robot, state, tau))
-    medians = []
-    for _ in range(3):
-        times = []
-        for _ in range(calls):
-            t0 = time.perf_counter()
-            state = jax.block_until_ready(simulator.step(robot, state, tau))
-            times.append(time.perf_counter() - t0)
-        medians.append(float(np.median(times)))
-    return min(medians)
+    return robot, state, jnp.zeros((1, robot.dof), dtype)
 
 
-def mj_step_latency(robot, calls=2000):
+def step_call(robot, dtype):
+    """One ``Simulator.step`` of one arm from Python, state fed back (the pure function)."""
+    robot, state, tau = _one_arm(robot, dtype)
+    simulator = jaxarm.Simulator(robot, dt=1e-3)
+    box = [state]
+
+    def call():
+        box[0] = jax.block_until_ready(simulator.step(robot, box[0], tau))
+    return call
+
+
+def stepper_call(robot, dtype):
+    """One ``Stepper.step`` (state kept on the device) plus reading q back as NumPy: what a Python
+    control loop does, as with ``mj_step`` and ``data.qpos``."""
+    robot, state, tau = _one_arm(robot, dtype)
+    stepper = jaxarm.Simulator(robot, dt=1e-3).stepper(robot, state)
+
+    def call():
+        stepper.step(tau)
+        return stepper.q
+    return call
+
+
+def trivial_call():
+    """A jitted ``x + 1`` on a (4,) array: the floor of any jitted call on this machine."""
+    x = jnp.zeros(4, jnp.float32)
+    f = jax.jit(lambda a: a + 1)
+    return lambda: jax.block_until_ready(f(x))
+
+
+def mj_step_call(robot):
     import mujoco
 
     model = mujoco.MjModel.from_xml_string(to_mjcf(robot, mass_floor=1e-9, inertia_floor=1e-9))
     data = mujoco.MjData(model)
-    times = []
-    for _ in range(calls):
-        t0 = time.perf_counter()
-        mujoco.mj_step(model, data)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    return lambda: mujoco.mj_step(model, data)
 
 
 def matmul_gflops(n=1024, repeats=5):
@@ -230,7 +262,8 @@ def _table(rows, meta):
             f"{r['mujoco_constrained_steps_per_s'] / 1e6:.3g} | {r['steps_per_s'] / best_mj:.2f} | "
             + (f"{mjx_ / 1e6:.3g} | {r['steps_per_s'] / mjx_:.1f} |" if mjx_ else "n/a | n/a |"))
     if meta.get("latency"):
-        lines += ["", "Per-call latency from Python, one arm, one step (best of three medians of 2000 calls): "
+        lines += ["", "Per-call latency from Python, one arm, one step, state fed back, torques a device array "
+                  "(medians of 2000 calls each, taken in turns): "
                   + ", ".join(f"{k} {v * 1e6:.1f} us" for k, v in meta["latency"].items())]
     return "\n".join(lines) + "\n"
 
@@ -267,6 +300,7 @@ def _main(argv=None):
                         help="steps per timed MJX call (MJX on CPU runs ~1e3-1e4 arm-steps/s: a 50-step call of "
                              "4096 arms would take minutes); best of 2")
     parser.add_argument("--no-latency", action="store_true")
+    parser.add_argument("--latency-only", action="store_true", help="only the per-call latency from Python")
     parser.add_argument("--out", default="runs/bench")
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -275,7 +309,7 @@ def _main(argv=None):
 
     load_before = [round(x, 1) for x in _load()]
     rows = []
-    for name in args.models:
+    for name in [] if args.latency_only else args.models:
         robot = jaxarm.load_robot(name)
         for integrator in args.integrators:
             mj = bench_mujoco(robot, integrator, args.batch, args.steps, args.dt, args.repeats, args.nthread)
@@ -303,9 +337,14 @@ def _main(argv=None):
                           f"{r['flops_per_step']:.0f} flops/step", flush=True)
     lat = {}
     if not args.no_latency:
-        robot = jaxarm.load_robot(args.models[0])
-        lat = {f"Simulator.step {args.models[0]} {d}": latency(robot, jnp.dtype(d)) for d in args.dtypes}
-        lat["mujoco mj_step"] = mj_step_latency(robot)
+        calls = {"trivial jitted call": trivial_call()}
+        for name in args.models:
+            robot = jaxarm.load_robot(name)
+            for d in args.dtypes:
+                calls[f"Simulator.step {name} {d}"] = step_call(robot, jnp.dtype(d))
+                calls[f"Stepper.step + q {name} {d}"] = stepper_call(robot, jnp.dtype(d))
+            calls[f"mujoco mj_step {name}"] = mj_step_call(robot)
+        lat = _interleaved_medians(calls)
     meta = dict(date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                 machine=f"{platform.machine()}, {os.cpu_count()} cores ({platform.platform()})",
                 jax=jax.__version__, mujoco=mujoco.__version__, batch=args.batch, steps=args.steps, dt=args.dt,

@@ -49,6 +49,7 @@ from jaxarm.sim import (
     step,
 )
 from jaxarm.simulator import RobotStructure, Simulator, StructureMismatchError
+from jaxarm.stepper import Stepper
 from jaxarm.mjcf import to_mjcf
 from jaxarm.urdf import LockedJointWarning, load_urdf, urdf_to_dict
 from jaxarm.sharding import batch_mesh, shard_batch, sharded_rollout
@@ -65,7 +66,7 @@ __all__ = [
     "coriolis_matrix", "coriolis_force", "gravity_vector", "friction_torque", "bias_force",
     "inverse_dynamics", "forward_dynamics",
     "SimState", "StiffLimitWarning", "INTEGRATORS", "init_state", "acceleration", "step",
-    "rollout", "batched_rollout", "rollout_closed_loop", "Simulator", "RobotStructure", "StructureMismatchError", "controllers", "to_mjcf",
+    "rollout", "batched_rollout", "rollout_closed_loop", "Simulator", "Stepper", "RobotStructure", "StructureMismatchError", "controllers", "to_mjcf",
     "batch_mesh", "shard_batch", "sharded_rollout",
 ]
 

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxarm import sim
+from jaxarm import _packing, sim
 from jaxarm.dynamics import require_nonsingular
 from jaxarm.integrators import check_options, warn_if_limits_unstable
 from jaxarm.robot import Robot
@@ -196,6 +196,14 @@ class Simulator:
         return self.rollout(robot, states, tau, dt, robot_axis=robot_axis, keep_trajectory=False,
                             _caller="Simulator.step", _one_step=True)[0]
 
+    def stepper(self, robot: Robot, state: SimState, dt: float | None = None):
+        """A ``jaxarm.stepper.Stepper``: these arms stepped in place from Python (a control loop), the
+        state kept on the device as one buffer; ``stepper.step(tau)``, then ``stepper.q``/``.qd`` (NumPy).
+        The lowest per-call latency (docs/simulator.md, "Latency"); same physics as ``step``."""
+        from jaxarm.stepper import Stepper  # stepper.py imports this module
+
+        return Stepper(self, robot, state, dt)
+
     def _packed_robot(self, robot, dt, states, tau):
         """(buffer, treedef, shapes) of ``robot`` and the step settings, cached for the last robot
         object and ``dt``; ``None`` where the robot's leaves do not share one float dtype."""
@@ -207,14 +215,9 @@ class Simulator:
             if _any_tracer(robot):  # a robot traced in a jit whose states are not: the general path
                 return None
             self.check(robot, None, "Simulator.step")
-            leaves, treedef = jax.tree.flatten(robot)
-            dtypes = {jnp.result_type(leaf) for leaf in leaves}
-            if len(dtypes) != 1 or not jnp.issubdtype(next(iter(dtypes)), jnp.floating):
+            packed = _packing.pack(robot, (dt, self.limit_frequency, self.limit_damping_ratio))
+            if packed is None:
                 return None
-            dtype = dtypes.pop()
-            settings = [float(dt), float(self.limit_frequency), float(self.limit_damping_ratio)]
-            flat = np.concatenate([np.ravel(np.asarray(leaf)) for leaf in leaves] + [np.asarray(settings)])
-            packed = (jnp.asarray(flat, dtype), treedef, tuple(np.shape(leaf) for leaf in leaves))
             try:
                 self._packed = (weakref.ref(robot), dt, packed)
             except TypeError:
@@ -234,6 +237,18 @@ class Simulator:
         return SimState(q=q, qd=qd, t=t, diverged=diverged)
 
 
+    def _stepper_program(self, treedef, shapes):
+        """The jitted (robot buffer, state buffer, tau) -> state buffer step of ``Simulator.stepper``, one
+        per robot layout (the same one-step ``_rollout`` as ``_step_packed``)."""
+        key = ("stepper", treedef, shapes)
+        program = self._packed_steps.get(key)
+        if program is None:
+            static = self._static(robot_axis=None, keep_trajectory=False, check=False, one_step=True)
+            program = jax.jit(functools.partial(_step_state_buffer, n=self.structure.dof, treedef=treedef,
+                                                shapes=shapes, static=static), compiler_options=FAST_MATH)
+            self._packed_steps[key] = program
+        return program
+
 def _same_setting(a, b) -> bool:
     """Identity, or equal Python numbers (an array ``dt`` is compared by identity: no transfer)."""
     return a is b or (type(a) in (float, int) and type(b) in (float, int) and a == b)
@@ -248,16 +263,23 @@ def _any_tracer(*trees) -> bool:
 
 def _step_unpacking(buffer, q, qd, t, diverged, tau, *, treedef, shapes, static):
     """``_rollout``'s one step with the robot and the step settings read from one packed buffer."""
-    leaves, start = [], 0
-    for shape in shapes:
-        size = int(np.prod(shape, dtype=int))
-        leaves.append(buffer[start:start + size].reshape(shape))
-        start += size
-    dt, limit_frequency, limit_damping_ratio = buffer[start], buffer[start + 1], buffer[start + 2]
-    final, _ = _rollout(jax.tree.unflatten(treedef, leaves), SimState(q=q, qd=qd, t=t, diverged=diverged), tau, dt,
-                        limit_frequency, limit_damping_ratio, **static)
+    robot, (dt, limit_frequency, limit_damping_ratio) = _packing.unpack(buffer, treedef, shapes, 3)
+    final, _ = _rollout(robot, SimState(q=q, qd=qd, t=t, diverged=diverged), tau, dt, limit_frequency,
+                        limit_damping_ratio, **static)
     return final.q, final.qd, final.t, final.diverged
 
+
+def _step_state_buffer(robot_buffer, state_buffer, tau, *, n, treedef, shapes, static):
+    """``_step_unpacking`` with the state as one (B, 2n + 2) buffer [q | qd | t | diverged] in and out."""
+    robot, (dt, limit_frequency, limit_damping_ratio) = _packing.unpack(robot_buffer, treedef, shapes, 3)
+    state = SimState(q=state_buffer[:, :n], qd=state_buffer[:, n:2 * n], t=state_buffer[:, 2 * n],
+                     diverged=state_buffer[:, 2 * n + 1] > 0.5)
+    final, _ = _rollout(robot, state, tau, dt, limit_frequency, limit_damping_ratio, **static)
+    # Packed after a barrier: fused into the concatenate, a 7-DOF step re-evaluates its kinematics once
+    # per output column (docs/simulator.md, "Latency").
+    final = jax.lax.optimization_barrier(final)
+    return jnp.concatenate([final.q, final.qd, final.t[:, None], final.diverged[:, None].astype(final.q.dtype)],
+                           axis=1)
 
 def _rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, structure, integrator, substeps,
              robot_axis, keep_trajectory, check, dynamics, one_step=False, formulation=None):
