@@ -401,8 +401,11 @@ def effort(params: EnvParams, sim_state: sim.SimState, action: jax.Array) -> jax
     lo, hi = sampling_limits(robot)
     q_star = lo + 0.5 * (action + 1.0) * (hi - lo)
     q, qd = sim_state.q, sim_state.qd
-    gains = controllers.inertia_scaled_gains(robot, q, params.pd_frequency, params.pd_damping)
-    return controllers.pd_gravity(robot, q, qd, controllers.reference_at(q_star), gains)
+    inertia = gravity = None  # "reference": the controllers compute them from jaxarm.dynamics
+    if params.dynamics == "fast":  # both from one pass of the row path's kinematics (docs/envs.md, throughput)
+        inertia, gravity = sim.joint_inertia_and_gravity(params.structure, robot, q)
+    gains = controllers.inertia_scaled_gains(robot, q, params.pd_frequency, params.pd_damping, joint_inertia=inertia)
+    return controllers.pd_gravity(robot, q, qd, controllers.reference_at(q_star), gains, gravity=gravity)
 
 
 def step(state: EnvState, action: jax.Array, params: EnvParams):

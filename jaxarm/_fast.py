@@ -419,6 +419,14 @@ def gravity_vector(robot, q: jax.Array) -> jax.Array:
     return _stack(_gravity_scalars(model, jv), q[0])
 
 
+def joint_inertia_and_gravity(robot, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """((n,) diag D(q), (n,) g(q)) from one pass of the kinematics (the PD action mode's two terms);
+    equal to ``mass_matrix``'s diagonal and ``gravity_vector``."""
+    model = _model(robot)
+    D, jv, _ = _mass_matrix_scalars(model, _scalars(q))
+    return _stack([D[j][j] for j in range(model.dof)], q[0]), _stack(_gravity_scalars(model, jv), q[0])
+
+
 def coriolis_force(robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """(n,) C(q, qd) qd; equals ``jaxarm.dynamics.coriolis_matrix(...) @ qd``."""
     return _stack(_euler_lagrange_scalars(robot, _scalars(q), _scalars(qd), gravity=False)[1], q[0])

@@ -87,11 +87,12 @@ def gains(robot: Robot, kp, kd=None) -> Gains:
     return Gains(kp=kp, kd=kd)
 
 
-def inertia_scaled_gains(robot: Robot, q: jax.Array, frequency, damping) -> Gains:
+def inertia_scaled_gains(robot: Robot, q: jax.Array, frequency, damping, *, joint_inertia=None) -> Gains:
     """``Gains`` of a joint PD whose every joint rings at ``frequency`` [rad/s] with damping ratio
     ``damping``: ``kp = diag(D(q)) w^2``, ``kd = diag(D(q)) 2 zeta w`` (each joint's own inertia
-    makes one ``w`` suit every joint; the Reach envs' ``pd`` action mode, with ``pd_gravity``)."""
-    inertia = jnp.diagonal(mass_matrix(robot, q))
+    makes one ``w`` suit every joint; the Reach envs' ``pd`` action mode, with ``pd_gravity``).
+    ``joint_inertia``: (n,) diag D(q) where the caller already has it (else computed here)."""
+    inertia = jnp.diagonal(mass_matrix(robot, q)) if joint_inertia is None else joint_inertia
     return Gains(kp=inertia * frequency**2, kd=inertia * (2.0 * damping * frequency))
 
 
@@ -111,13 +112,15 @@ def pd(robot: Robot, q: jax.Array, qd: jax.Array, reference: Reference, params: 
     return _feedback(q, qd, reference, params)
 
 
-def pd_gravity(robot: Robot, q: jax.Array, qd: jax.Array, reference: Reference, params: Gains) -> jax.Array:
+def pd_gravity(robot: Robot, q: jax.Array, qd: jax.Array, reference: Reference, params: Gains, *,
+               gravity=None) -> jax.Array:
     """(n,) joint PD plus gravity compensation, ``Kp e + Kd de + g(q)`` [N m | N].
 
     With a set-point (``qd_d = 0``) and positive gains it is globally asymptotically
     stable for a perfect gravity model (Takegaki & Arimoto 1981; Spong et al. 2006, sec. 8.4).
+    ``gravity``: (n,) g(q) where the caller already has it (else computed here).
     """
-    return _feedback(q, qd, reference, params) + gravity_vector(robot, q)
+    return _feedback(q, qd, reference, params) + (gravity_vector(robot, q) if gravity is None else gravity)
 
 
 def computed_torque(robot: Robot, q: jax.Array, qd: jax.Array, reference: Reference, params: Gains) -> jax.Array:

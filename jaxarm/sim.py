@@ -41,7 +41,7 @@ import jax.scipy.linalg as jsl
 
 from jaxarm import _fast, physics
 from jaxarm._shapes import check_joint_vectors
-from jaxarm.dynamics import bias_force, mass_matrix, require_nonsingular
+from jaxarm.dynamics import bias_force, gravity_vector, mass_matrix, require_nonsingular
 from jaxarm.integrators import (INTEGRATORS, STEPPERS, StiffLimitWarning, check_options, integrate,
                                 limit_step_amplification, warn_if_limits_unstable)
 from jaxarm.robot import Robot
@@ -178,6 +178,21 @@ def accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ra
     of ``jaxarm._fast.FORMULATIONS``, default ``_fast.FORMULATION``; for benchmarks)."""
     return _accel_rows(structure, robot, tuple(qs), tuple(vs), tuple(taus), limit_frequency, limit_damping_ratio,
                        formulation)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def joint_inertia_and_gravity(structure, robot, q):
+    """((n,) diag D(q), (n,) g(q)) of one arm by the row path with ``structure`` folded (the PD action
+    mode's two terms, from one pass of the kinematics); derivatives from the reference path, as for
+    ``accel_rows`` (tested against it)."""
+    return _fast.joint_inertia_and_gravity(structure.view(robot), q)
+
+
+@joint_inertia_and_gravity.defjvp
+def _joint_inertia_and_gravity_jvp(structure, primals, tangents):
+    reference = lambda r, q: (jnp.diagonal(mass_matrix(r, q)), gravity_vector(r, q))
+    _, tangent = jax.jvp(reference, primals, tangents)
+    return joint_inertia_and_gravity(structure, *primals), tangent
 
 
 def step_rows(structure, robot, qs, vs, t, diverged, taus, dt, limit_frequency, limit_damping_ratio, integrator,

@@ -3,6 +3,7 @@ randomisation, divergence handling, rendering, bad input, HER reward equality.""
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import gymnasium as gym
@@ -20,11 +21,6 @@ register_envs()
 REACH, GOAL = "jaxarm/Reach-v0", "jaxarm/ReachGoal-v0"
 # Observations leave as float32: compare with float64 references at float32 resolution.
 F32_ATOL = 1e-5
-
-
-@pytest.fixture(scope="module")
-def rrpr():
-    return jaxarm.load_robot("rrpr")
 
 
 def _split(obs, robot):
@@ -195,6 +191,38 @@ def test_pd_mode_holds_still_with_gravity_compensation(rrpr):
         return np.max(np.abs(np.asarray(env.state.sim.q) - q0))
     assert drift("pd") < 0.01  # Coulomb friction and the wrist offset leave mm / mrad
     assert drift("torque") > 0.1
+
+
+def test_pd_effort_of_the_fast_path_equals_the_controllers_law(rrpr):
+    """The PD action mode's diag D(q) and g(q) come from the row path (one pass of its kinematics) when
+    ``dynamics="fast"``; the effort equals ``controllers.pd_gravity`` with ``inertia_scaled_gains`` of
+    ``jaxarm.dynamics`` (what ``dynamics="reference"`` runs) at random states and actions."""
+    q = jnp.asarray(jaxarm.sample_configurations(rrpr, 5, seed=3))
+    qd = jnp.asarray(np.random.default_rng(3).normal(size=q.shape))
+    actions = jnp.asarray(np.random.default_rng(4).uniform(-1, 1, size=q.shape))
+    states = jaxarm.init_state(rrpr, q, qd)
+    effort = lambda params: jax.jit(jax.vmap(lambda s, a: core.effort(params, s, a)))(states, actions)
+    fast = effort(core.make_params(rrpr, action_mode="pd", dynamics="fast"))
+    reference = effort(core.make_params(rrpr, action_mode="pd", dynamics="reference"))
+    np.testing.assert_allclose(fast, reference, rtol=0, atol=1e-10)  # float64 [N m | N]
+    assert np.max(np.abs(np.asarray(reference))) > 1.0  # gravity and feedback terms are not trivially zero
+    # Gradients (jax.APG differentiates through the effort) w.r.t. the masses and the state, against
+    # central differences.
+    params = core.make_params(rrpr, action_mode="pd", dynamics="fast")
+
+    def loss(scale, q_):
+        robot = params.robot.replace(mass=params.robot.mass * scale)
+        run = lambda s, a: core.effort(dataclasses.replace(params, robot=robot), s, a)
+        return jnp.sum(jnp.sin(jax.vmap(run)(jaxarm.init_state(robot, q_, qd), actions)))
+    loss = jax.jit(loss)
+    scale = jnp.ones(4)
+    d_scale, d_q = jax.jit(jax.grad(loss, argnums=(0, 1)))(scale, q)
+    eps = 1e-6
+    for i in range(4):
+        e = jnp.zeros(4).at[i].set(eps)
+        np.testing.assert_allclose(d_scale[i], (loss(scale + e, q) - loss(scale - e, q)) / (2 * eps), rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(d_q[1, i], (loss(scale, q.at[1, i].add(eps)) - loss(scale, q.at[1, i].add(-eps)))
+                                   / (2 * eps), rtol=1e-6, atol=1e-7)
 
 
 def test_pd_targets_are_reached(rrpr):

@@ -2,7 +2,7 @@
 
 ``jaxarm._fast`` re-derives D, C qd and g by AD in a row layout; here it is checked against
 ``mass_matrix``, ``coriolis_matrix @ qd`` (Christoffel symbols) and ``gravity_vector`` of the
-reference module on every bundled model (telescoping rrpr_seed included), for each bias
+reference module (and the PD action mode's diag D and g, ``joint_inertia_and_gravity``) on every bundled model (telescoping rrpr_seed included), for each bias
 formulation, with nothing folded and with the robot's structure folded; and the fast step with
 a folded structure against ``dynamics="reference"``, with and without XLA fast math.
 """
@@ -50,17 +50,20 @@ def test_fast_terms_equal_christoffel_reference(name, folded):
     def terms(r, q_, v_):
         rows = lambda x: tuple(x[j] for j in range(r.dof))
         m = structure.view(r) if folded else r
-        out = [_fast.mass_matrix(m, q_), _fast.gravity_vector(m, q_)]
+        out = [_fast.mass_matrix(m, q_), _fast.gravity_vector(m, q_), *_fast.joint_inertia_and_gravity(m, q_)]
         for formulation in _fast.FORMULATIONS:
             out.append(jnp.stack(_fast.dynamics_rows(m, rows(q_), rows(v_), formulation)[1]))
         if not folded:
             out.append(_fast.coriolis_force(m, q_, v_))
         return out
 
-    D, g, *rest = jax.jit(jax.vmap(terms, in_axes=(None, 0, 0)))(robot, q, qd)
+    D, g, diagonal, g_pd, *rest = jax.jit(jax.vmap(terms, in_axes=(None, 0, 0)))(robot, q, qd)
     label = f"{name} ({'structure folded' if folded else 'nothing folded'})"
     np.testing.assert_allclose(D, D_ref, rtol=0, atol=FAST_TOL, err_msg=f"{label}: D")
     np.testing.assert_allclose(g, g_ref, rtol=0, atol=FAST_TOL, err_msg=f"{label}: g")
+    np.testing.assert_allclose(diagonal, np.diagonal(D_ref, axis1=1, axis2=2), rtol=0, atol=FAST_TOL,
+                               err_msg=f"{label}: joint_inertia_and_gravity's diag D")
+    np.testing.assert_allclose(g_pd, g_ref, rtol=0, atol=FAST_TOL, err_msg=f"{label}: joint_inertia_and_gravity's g")
     for formulation, bias in zip(_fast.FORMULATIONS, rest):
         np.testing.assert_allclose(bias, cqd_ref + g_ref, rtol=0, atol=FAST_TOL,
                                    err_msg=f"{label}, {formulation}: C qd + g")
