@@ -18,6 +18,8 @@ not been run strict.
 
 import os
 
+import pytest
+
 # The suite checks results, not speed, and most of its time is XLA compiling the many small programs
 # it builds once each. These flags change how fast XLA:CPU compiles, not what it computes:
 # LLVM -O0 without its expensive passes, and the classic elemental emitters instead of the newer
@@ -60,3 +62,11 @@ if "JAX_COMPILATION_CACHE_DIR" in os.environ:  # also where a pytest plugin impo
     jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
     jax.config.update("jax_persistent_cache_min_compile_time_secs",
                       float(os.environ.get("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")))
+
+
+@pytest.fixture(scope="session")
+def rrpr():
+    """The bundled rrpr model (float64 here), shared by the modules that test on it."""
+    import jaxarm
+
+    return jaxarm.load_robot("rrpr")

@@ -45,11 +45,6 @@ def energy(robot, q, qd):
     return kinetic_energy(robot, q, qd) + potential_energy(robot, q)
 
 
-@pytest.fixture(scope="module")
-def rrpr():
-    return jaxarm.load_robot("rrpr")
-
-
 # A jitted loop with a traced step count and dt: one compile per integrator for every dt.
 @jax.jit
 def _free_flight_sie(robot, state, dt, steps):

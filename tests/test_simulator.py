@@ -24,11 +24,6 @@ DT = 2e-3
 
 
 @pytest.fixture(scope="module")
-def rrpr():
-    return jaxarm.load_robot("rrpr")
-
-
-@pytest.fixture(scope="module")
 def case(rrpr):
     batch, steps = 4, 12
     q0 = jnp.asarray(jaxarm.sample_configurations(rrpr, batch, seed=8)).at[0, 2].set(0.66)  # past the stroke

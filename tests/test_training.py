@@ -4,6 +4,7 @@ folder's contents, resume from checkpoint, jaxarm-eval, and the operational-spac
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -55,13 +56,14 @@ def test_config_overrides_and_errors(tmp_path):
         _config(tmp_path, her="true")
 
 
-@pytest.mark.parametrize("name", ["quick", "reach_ppo", "reach_sac", "reach_td3", "reachgoal_sac_her", "reach_jax_ppo",
-                                  "reach_jax_ppo_torque", "reach_apg", "reach_sbx_sac"])
-def test_shipped_configs_load(name):
-    from pathlib import Path
+_CONFIGS = Path(__file__).parents[1] / "configs"
 
-    config = load_config(Path(__file__).parents[1] / "configs" / f"{name}.yaml")
-    assert config["env_kwargs"]["robot"] == "rrpr"
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in _CONFIGS.glob("*.yaml")))
+def test_shipped_configs_load(name):
+    """Every training config in configs/ validates (configs/sysid and configs/deploy have their own tests)."""
+    config = load_config(_CONFIGS / f"{name}.yaml")
+    assert config["env_kwargs"]["robot"] in jaxarm.list_robots()
 
 
 def test_short_training_beats_random_and_resumes(tmp_path):
