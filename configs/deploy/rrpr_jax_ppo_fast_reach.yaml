@@ -1,0 +1,25 @@
+# configs/deploy/rrpr_jax_ppo_torque.yaml with a time-critical task: the same torque-mode jax.PPO
+# policy per model (nominal, identified, true), trained and evaluated with 20-step (0.4 s) episodes
+# instead of 50 (1 s), success judged at the last step. With so little time the arm must move fast and
+# stop on the target, so what the policy learned of the inertia and gravity (feed-forward) matters
+# more than what it can still correct by feedback (docs/deploy.md).
+# Run: python -m jaxarm.sysid.deploy configs/deploy/rrpr_jax_ppo_fast_reach.yaml
+robot: rrpr
+output: runs/deploy/rrpr_jax_ppo_fast_reach
+seed: 0
+plant: {perturbation: 0.3, friction_perturbation: 0.3, rotation: 0.2, timestep: 0.001, integrator: implicitfast}
+excitation: {harmonics: 5, period: 10.0, margin: 0.1, duration: 20.0, heldout_duration: 10.0, frequency: 20.0,
+             encoder_noise: 1.0e-4, torque_noise: 0.01}
+sysid:
+  estimator: wls
+  filter: {window: 251, polyorder: 4, decimate: 10}
+  fit: {steps: 300}
+tracking: {harmonics: 5, period: 10.0, margin: 0.2, duration: 10.0, frequency: 10.0, damping: 1.0, encoder_noise: 1.0e-4}
+reach:
+  controllers: [osc]
+  env_id: jaxarm/Reach-v0
+  env_kwargs: {action_mode: torque, horizon: 100}
+  n_targets: 200
+  train:
+    config: configs/reach_jax_ppo_torque.yaml
+    overrides: [env_kwargs.horizon=20, total_timesteps=3072000, eval_freq=1024000, checkpoint_freq=1024000]
