@@ -31,7 +31,9 @@ two. MJX: ``mujoco.mjx`` (jit, vmap, scan) on the unconstrained model (``--no-mj
 Latency (``--latency-only`` for just these): one step of one arm from Python, state fed back --
 ``Simulator.step`` (the pure function, a ``SimState`` in and out), ``Stepper.step`` followed by
 reading ``stepper.q`` (the state kept on the device, as ``mj_step`` keeps ``mjData``), a trivial
-jitted call (the floor of any jitted call on the machine) and ``mujoco.mj_step``.
+jitted call (the floor of any jitted call on the machine) and ``mujoco.mj_step``; and the device
+compute of one step at batch 1 (a 2 000-step rollout of one arm divided by 2 000: what a
+single-step call cannot go below, whatever its dispatch).
 
 ``main`` runs inside ``jax.enable_x64(True)`` (a scoped context) so float64 rows exist; importing
 this file changes nothing in JAX's configuration.
@@ -227,6 +229,19 @@ def trivial_call():
     return lambda: jax.block_until_ready(f(x))
 
 
+def batch1_compute_s(robot, dtype, steps=2000, repeats=5):
+    """Seconds one step of one arm costs on the device: a ``steps``-step ``Simulator.rollout`` of a
+    batch of 1 (one call, no Python per step) divided by ``steps``. What a single-step call cannot go
+    below, whatever its dispatch costs."""
+    robot = jax.tree.map(lambda x: jnp.asarray(x, dtype), robot)
+    simulator = jaxarm.Simulator(robot, dt=1e-3)
+    state = sim.init_state(robot, jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=0), dtype))
+    taus = jnp.zeros((steps, 1, robot.dof), dtype)
+    run = lambda: jax.block_until_ready(simulator.rollout(robot, state, taus, keep_trajectory=False)[0].q)
+    run()
+    return _best_time(run, repeats) / steps
+
+
 def mj_step_call(robot):
     import mujoco
 
@@ -262,7 +277,7 @@ def _table(rows, meta):
             f"{r['mujoco_constrained_steps_per_s'] / 1e6:.3g} | {r['steps_per_s'] / best_mj:.2f} | "
             + (f"{mjx_ / 1e6:.3g} | {r['steps_per_s'] / mjx_:.1f} |" if mjx_ else "n/a | n/a |"))
     if meta.get("latency"):
-        lines += ["", "Per-call latency from Python, one arm, one step, state fed back, torques a device array "
+        lines += ["", "Per-call latency from Python, one arm, one step, state fed back, torques a device array; and the device compute of one step at batch 1 "
                   "(medians of 2000 calls each, taken in turns): "
                   + ", ".join(f"{k} {v * 1e6:.1f} us" for k, v in meta["latency"].items())]
     return "\n".join(lines) + "\n"
@@ -345,6 +360,10 @@ def _main(argv=None):
                 calls[f"Stepper.step + q {name} {d}"] = stepper_call(robot, jnp.dtype(d))
             calls[f"mujoco mj_step {name}"] = mj_step_call(robot)
         lat = _interleaved_medians(calls)
+        for name in args.models:
+            for d in args.dtypes:
+                lat[f"device compute of one step at batch 1 (inside a rollout) {name} {d}"] = batch1_compute_s(
+                    jaxarm.load_robot(name), jnp.dtype(d))
     meta = dict(date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                 machine=f"{platform.machine()}, {os.cpu_count()} cores ({platform.platform()})",
                 jax=jax.__version__, mujoco=mujoco.__version__, batch=args.batch, steps=args.steps, dt=args.dt,
