@@ -117,3 +117,17 @@ def test_reach_episodes_are_those_of_the_training_evaluation(nominal):
     np.testing.assert_allclose(q0, np.asarray(s.sim.q), rtol=0, atol=1e-12)
     np.testing.assert_allclose(qd0, np.asarray(s.sim.qd), rtol=0, atol=1e-12)
     env.close()
+
+
+def test_transfer_gap_is_paired_target_by_target():
+    """Hand-counted: 5 episodes, threshold 5 cm; jaxarm succeeds on 1, 2, 4, the plant on 1, 3, 4 and
+    diverges on 5. Paired success change (1 - 1, 0 - 1, 1 - 0, 1 - 1, 0 - 0) = (0, -1, +1, 0, 0)."""
+    sim = [0.01, 0.02, 0.06, 0.04, 0.30]
+    plant = [0.02, 0.07, 0.03, 0.01, None]
+    t = deploy.transfer_gap(sim, plant, 0.05)
+    assert t["n_targets"] == 5 and t["lost"] == 1 and t["gained"] == 1
+    assert t["success_change"] == 0.0
+    np.testing.assert_allclose(t["success_change_se"], np.sqrt(2 / 4) / np.sqrt(5), rtol=1e-12)  # std(ddof=1) of (0,-1,1,0,0)
+    # distance changes over the 4 targets finite in both: +0.01, +0.05, -0.03, -0.03
+    np.testing.assert_allclose(t["distance_change_mean_m"], 0.0, atol=1e-15)
+    np.testing.assert_allclose(t["distance_change_median_m"], -0.01, rtol=1e-12)

@@ -44,7 +44,7 @@ import numpy as np
 import yaml
 
 __all__ = ["perturbed_robot", "MujocoPlant", "TrackingResult", "track", "reach_params", "heldout_episodes",
-           "evaluate_reach",
+           "evaluate_reach", "transfer_gap",
            "baseline_policy", "torque_prediction_rmse", "DeployConfigError", "validate_config", "run_loop", "main",
            "DEFAULTS"]
 
@@ -452,6 +452,32 @@ _TRAIN = {"config": None, "overrides": []}
 _FREE_FORM = {("sysid",)}          # passed on to jaxarm-sysid, which validates it
 
 
+def transfer_gap(sim_distances, plant_distances, threshold: float) -> dict:
+    """What moving one policy from jaxarm (its training model) to the plant costs, target by target.
+
+    ``sim_distances`` and ``plant_distances``: final tip distances [m] of the same held-out episodes
+    (``heldout_episodes``: the targets, q0 and qd0 of jaxarm-train's evaluation), in jaxarm and on the
+    plant; ``None`` or non-finite on the plant = diverged (a failure). Paired, so each policy's own
+    imprecision -- the same in both -- cancels, and what is left is the model's (and the engines')
+    difference. Returns the paired change in success (plant - jaxarm) with its standard error, the
+    targets lost and gained, and the median and mean paired change in distance [m] over the targets
+    finite in both.
+    """
+    n = min(len(sim_distances), len(plant_distances))
+    to_array = lambda xs: np.array([np.inf if x is None else float(x) for x in xs[:n]])
+    sim_d, plant_d = to_array(sim_distances), to_array(plant_distances)
+    sim_ok, plant_ok = sim_d < threshold, plant_d < threshold
+    change = plant_ok.astype(float) - sim_ok.astype(float)
+    finite = np.isfinite(sim_d) & np.isfinite(plant_d)
+    delta = plant_d[finite] - sim_d[finite]
+    return {"n_targets": int(n), "success_change": float(change.mean()),
+            "success_change_se": float(change.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan"),
+            "lost": int(np.sum(sim_ok & ~plant_ok)), "gained": int(np.sum(~sim_ok & plant_ok)),
+            "distance_change_median_m": float(np.median(delta)) if delta.size else float("nan"),
+            "distance_change_mean_m": float(np.mean(delta)) if delta.size else float("nan"),
+            "distance_change_mean_se_m": float(delta.std(ddof=1) / np.sqrt(delta.size)) if delta.size > 1 else float("nan")}
+
+
 def _validate(section, defaults, prefix):
     if not isinstance(section, dict):
         raise DeployConfigError(f"{prefix or 'config'}={section!r}; expected a mapping")
@@ -697,7 +723,9 @@ def run_loop(config: dict, output: str | Path | None = None, progress: bool = Tr
                     row["reach"]["policy"].update(distances=r["distances"], algo=tp["algo"],
                                                   timesteps=tp["timesteps"],
                                                   success_in_jaxarm=tp["sim_eval"]["success_rate"],
-                                                  env_kwargs=tp["env_kwargs"])
+                                                  env_kwargs=tp["env_kwargs"],
+                                                  transfer=transfer_gap(tp["sim_eval"]["distances"], r["distances"],
+                                                                        r["threshold"]))
             rows[name] = row
 
         param_err = _parameter_errors(models)
@@ -784,6 +812,16 @@ def _table(results) -> str:
                          f"{n}: {rows[n]['reach']['policy']['algo']} {rows[n]['reach']['policy']['timesteps']} steps, "
                          f"{rows[n]['reach']['policy']['success_in_jaxarm']:.1%} in jaxarm"
                          for n in names) if "policy" in reach_cols else "") + ".")
+    transfer = [(n, rows[n]["reach"]["policy"].get("transfer")) for n in names if "policy" in rows[n].get("reach", {})]
+    if transfer and all(t for _, t in transfer):
+        notes += ["", "Trained policy, paired on the same held-out episodes, jaxarm (its training model) -> plant:", "",
+                  "| model the policy was trained on | success change (SE) | targets lost / gained | "
+                  "distance change: median, mean (SE) [mm] |", "|---|---|---|---|"]
+        for n, t in transfer:
+            notes.append(f"| {n} | {100 * t['success_change']:+.1f} points ({100 * t['success_change_se']:.1f}) | "
+                         f"{t['lost']} / {t['gained']} | {1e3 * t['distance_change_median_m']:+.2f}, "
+                         f"{1e3 * t['distance_change_mean_m']:+.2f} ({1e3 * t['distance_change_mean_se_m']:.2f}) |")
+        notes.append("")
     notes.append(f"Total wall time {results['times_s']['total_s']:.0f} s ({results['date']}).")
     return "\n".join(lines + notes) + "\n"
 
