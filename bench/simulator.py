@@ -55,6 +55,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxarm
+from _timing import best_time
 from jaxarm import _fast, sim, simulator as simulator_module
 from jaxarm.mjcf import to_mjcf
 
@@ -64,15 +65,6 @@ CALLS = ("batched_rollout", "Simulator", "Simulator in user jit", "closed over")
 
 def _cast(robot, dtype):
     return jax.tree.map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, robot)
-
-
-def _best_time(fn, repeats):
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def _flops(compiled):
@@ -125,7 +117,7 @@ def bench_jax(call, robot, dtype, integrator, batch, steps, dt, repeats, formula
     else:
         run = lambda: compiled(robot, states, taus)
     out = jax.block_until_ready(run())
-    seconds = _best_time(run, repeats)
+    seconds = best_time(run, repeats)
     return dict(steps_per_s=batch * steps / seconds, compile_s=compile_s, flops_per_step=_flops(compiled) / batch,
                 diverged=int(np.asarray(out.diverged).sum()), folded=sum(simulator.structure.count().values()))
 
@@ -153,7 +145,7 @@ def bench_mujoco(robot, integrator, batch, steps, dt, repeats, nthread, constrai
     out = np.zeros((batch, steps, state0.shape[1]))
     call = lambda: rollout.rollout(model, datas, state0, control, state=out, persistent_pool=True)
     call()
-    return dict(steps_per_s=batch * steps / _best_time(call, repeats))
+    return dict(steps_per_s=batch * steps / best_time(call, repeats))
 
 
 def bench_mjx(robot, integrator, batch, steps, dt, repeats):
@@ -174,7 +166,7 @@ def bench_mjx(robot, integrator, batch, steps, dt, repeats):
     compiled = jax.jit(jax.vmap(run)).lower(data).compile()
     compile_s = time.perf_counter() - t0
     jax.block_until_ready(compiled(data))
-    return dict(steps_per_s=batch * steps / _best_time(lambda: compiled(data), repeats), compile_s=compile_s)
+    return dict(steps_per_s=batch * steps / best_time(lambda: compiled(data), repeats), compile_s=compile_s)
 
 
 def _interleaved_medians(calls: dict, rounds=10, per_round=200) -> dict:
@@ -239,7 +231,7 @@ def batch1_compute_s(robot, dtype, steps=2000, repeats=5):
     taus = jnp.zeros((steps, 1, robot.dof), dtype)
     run = lambda: jax.block_until_ready(simulator.rollout(robot, state, taus, keep_trajectory=False)[0].q)
     run()
-    return _best_time(run, repeats) / steps
+    return best_time(run, repeats) / steps
 
 
 def mj_step_call(robot):
@@ -254,7 +246,7 @@ def matmul_gflops(n=1024, repeats=5):
     a = jnp.ones((n, n), jnp.float32)
     f = jax.jit(lambda x: x @ x)
     jax.block_until_ready(f(a))
-    return 2 * n**3 / _best_time(lambda: f(a), repeats) / 1e9
+    return 2 * n**3 / best_time(lambda: f(a), repeats) / 1e9
 
 
 def _table(rows, meta):

@@ -19,17 +19,9 @@ import jax
 import jax.numpy as jnp
 
 import jaxarm
+from _timing import best_time
 from jaxarm.envs import core
 from jaxarm.train._jax import BatchTask
-
-
-def _best(fn, repeats):
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def measure(robot, action_mode, num_envs, steps, repeats):
@@ -50,12 +42,12 @@ def measure(robot, action_mode, num_envs, steps, repeats):
     t0 = time.perf_counter()
     keys, states = jax.block_until_ready(scan(keys, states, jax.random.PRNGKey(1)))
     compile_s = time.perf_counter() - t0
-    step_s = _best(lambda: scan(keys, states, jax.random.PRNGKey(2)), repeats)
+    step_s = best_time(lambda: scan(keys, states, jax.random.PRNGKey(2)), repeats)
 
     effort = jax.jit(jax.vmap(lambda s, a: core.effort(params, s, a)), compiler_options=jaxarm.sim.FAST_MATH)
     actions = jnp.zeros((num_envs, robot.dof), jnp.float32)
     jax.block_until_ready(effort(states.sim, actions))
-    effort_s = _best(lambda: effort(states.sim, actions), repeats)
+    effort_s = best_time(lambda: effort(states.sim, actions), repeats)
     return dict(compile_s=compile_s, env_steps_per_s=num_envs * steps / step_s, efforts_per_s=num_envs / effort_s)
 
 
