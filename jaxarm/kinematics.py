@@ -209,6 +209,26 @@ def link_transform(robot: Robot, i: int, qi: jax.Array) -> jax.Array:
     return _rows_to_matrix(joint_transform_rows(robot, i, qi), robot.mass.dtype)
 
 
+def _frame_rows(robot: Robot, q: jax.Array):
+    """Rows of ``H_0^0 (identity), H_1^0, ..., H_n^0``, composed joint by joint.
+
+    Composing rows (scalar products that skip the structural zeros and ones) instead of
+    multiplying stacked 4x4 matrices matters under ``vmap``: a batch of 4x4 ``dot``s runs at
+    ~4 us per 4-DOF arm on XLA:CPU, the rows at a few tens of ns (docs/envs.md, throughput).
+    """
+    rows = IDENTITY_ROWS
+    frames = [rows]
+    for i in range(robot.dof):
+        rows = compose_rows(rows, joint_transform_rows(robot, i, q[i]))
+        frames.append(rows)
+    return frames
+
+
+def _matrix_rows(pose):
+    """Rows ``(R 9-tuple, p 3-tuple)`` of a (4, 4) rigid transform."""
+    return tuple(pose[r, c] for r in range(3) for c in range(3)), tuple(pose[r, 3] for r in range(3))
+
+
 def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     """Frames of the arm in the base frame.
 
@@ -220,18 +240,15 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
         (n+1, 4, 4) stack ``H_0^0 (identity), H_1^0, ..., H_n^0``.
     """
     check_joint_vectors("forward_kinematics", robot, q=q)
-    frame = jnp.eye(4, dtype=robot.mass.dtype)
-    frames = [frame]
-    for i in range(robot.dof):
-        frame = frame @ link_transform(robot, i, q[i])
-        frames.append(frame)
-    return jnp.stack(frames)
+    dtype = robot.mass.dtype
+    return jnp.stack([_rows_to_matrix(rows, dtype) for rows in _frame_rows(robot, q)])
 
 
 def end_effector_pose(robot: Robot, q: jax.Array) -> jax.Array:
     """(4, 4) pose of the tool tip in the base frame: ``H_n^0 @ robot.tool``."""
     check_joint_vectors("end_effector_pose", robot, q=q)
-    return forward_kinematics(robot, q)[-1] @ robot.tool
+    rows = compose_rows(_frame_rows(robot, q)[-1], _matrix_rows(robot.tool))
+    return _rows_to_matrix(rows, robot.mass.dtype)
 
 
 def end_effector_position(robot: Robot, q: jax.Array) -> jax.Array:

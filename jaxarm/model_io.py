@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
+from jaxarm._xla import ONE_OFF
 from jaxarm.inertia_order import YAML_INERTIA_ORDER, inertia6_from_matrix, inertia_matrix_from6
 from jaxarm.joint_ranges import joint_ranges
 from jaxarm.robot import Robot, RobotSpecError
@@ -399,11 +400,15 @@ def sample_configurations(robot: Robot, count: int, seed: int = 0) -> np.ndarray
     return rng.uniform(lower, upper, size=(count, robot.dof))
 
 
-@jax.jit
-def _mass_matrices(robot: Robot, qs: jax.Array) -> jax.Array:
+def _mass_matrices_impl(robot: Robot, qs: jax.Array) -> jax.Array:
     from jaxarm.dynamics import mass_matrix
 
     return jax.vmap(mass_matrix, in_axes=(None, 0))(robot, qs)
+
+
+# A one-off evaluation at load time, compiled for compile speed (0.6 s instead of 2.0 s for rrpr,
+# 2026-12-17), once per robot structure and process.
+_mass_matrices = jax.jit(_mass_matrices_impl, compiler_options=ONE_OFF)
 
 
 def _record_singular_joints(robot: Robot, origin: str) -> Robot:

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxarm import sim
+from jaxarm._xla import ONE_OFF
 from jaxarm.train import _jax
 from jaxarm.train.jax_ppo import ACTIVATIONS, run_loop
 
@@ -91,7 +92,7 @@ class APG:
             else kw["learning_rate"]
         self.opt = optax.chain(optax.clip_by_global_norm(kw["max_grad_norm"]), optax.adam(lr))
         self.update = jax.jit(self._update, donate_argnums=0, compiler_options=sim.FAST_MATH)
-        self.init = jax.jit(self._init)
+        self.init = jax.jit(self._init, compiler_options=ONE_OFF)  # runs once: compile fast (jaxarm._xla)
 
     def policy_params(self, state):
         return {"actor": state["actor"], "obs_stats": state["obs_stats"]}

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxarm.envs.sb3 import JaxVecEnv
-
 __all__ = ["evaluate", "HELD_OUT_SEED", "N_TARGETS", "random_policy", "sb3_policy", "summary"]
 
 HELD_OUT_SEED = 1_000_000
@@ -45,6 +43,10 @@ def evaluate(policy, env_id: str, env_kwargs: dict, n_targets: int = N_TARGETS, 
     Returns:
         ``summary`` dict plus ``distances`` (list) and ``seed``.
     """
+    # Imported here: the jitted trainers read HELD_OUT_SEED and summary from this module, and
+    # stable-baselines3 (with torch) takes ~3 s to import.
+    from jaxarm.envs.sb3 import JaxVecEnv
+
     env = JaxVecEnv(n_targets, env_id, **env_kwargs)
     env.seed(seed)
     obs = env.reset()

@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxarm import sim
+from jaxarm._xla import ONE_OFF
 from jaxarm.train import _jax
 
 __all__ = ["DEFAULTS", "validate_kwargs", "train", "load_policy", "PPO", "MODEL_SUFFIX"]
@@ -112,7 +113,7 @@ class PPO:
         lr = optax.linear_schedule(kw["learning_rate"], 0.0, max(steps, 1)) if kw["anneal_lr"] else kw["learning_rate"]
         self.opt = optax.chain(optax.clip_by_global_norm(kw["max_grad_norm"]), optax.adam(lr, eps=1e-5))
         self.update = jax.jit(self._update, donate_argnums=0, compiler_options=sim.FAST_MATH)
-        self.init = jax.jit(self._init)
+        self.init = jax.jit(self._init, compiler_options=ONE_OFF)  # runs once: compile fast (jaxarm._xla)
 
     # --- the policy ---
     def policy_params(self, state):

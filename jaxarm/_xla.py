@@ -1,0 +1,11 @@
+"""XLA:CPU compiler options for programs that run once or rarely (private).
+
+``ONE_OFF``: compile for compile speed, not run speed -- LLVM -O0 without its expensive passes
+and the classic (non-fusion) emitters. The numbers are the same (no fast-math); a program
+compiles 2-3x faster and runs slower, which pays where it runs a handful of times: the
+load-time singular-D check, a trainer's init and its held-out evaluation (docs/envs.md).
+``tests/conftest.py`` sets the same flags process-wide for the test suite.
+"""
+
+ONE_OFF = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
+           "xla_cpu_use_fusion_emitters": False}
