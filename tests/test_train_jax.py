@@ -108,3 +108,18 @@ def test_shipped_jax_ppo_config_reaches_95_percent(tmp_path, name):
         run = train(config, verbose=False)
     result = json.loads((run / "eval.json").read_text())
     assert result["success_rate"] >= 0.95 and result["first_95_timesteps"] is not None, result["success_rate"]
+
+
+def test_ppo_shuffle_is_a_permutation_that_mixes():
+    """jax.PPO's one-sort shuffle (train/jax_ppo.py): every index exactly once, different per key, and
+    no index left in place more often than chance (1 of 25 600 per draw)."""
+    import numpy as np
+
+    from jaxarm.train.jax_ppo import _shuffle
+
+    n = 25_600
+    perms = [np.asarray(_shuffle(jax.random.PRNGKey(k), n)) for k in range(3)]
+    for p in perms:
+        assert np.array_equal(np.sort(p), np.arange(n))
+        assert np.sum(p == np.arange(n)) < 10
+    assert not np.array_equal(perms[0], perms[1])

@@ -87,6 +87,17 @@ def validate_kwargs(config: dict) -> dict:
     return kw
 
 
+def _shuffle(key, n: int):
+    """A random permutation of ``range(n)``: one sort of 32-bit random keys.
+
+    ``jax.random.permutation`` sorts twice (to make ties between keys vanishingly rare) and costs
+    18 ms for n = 25 600 on these 2 cores, a quarter of a small network's PPO epoch; one sort
+    costs 8 ms. A tie (probability ~n^2 / 2^33 per call, 8 % at n = 25 600) keeps two samples in
+    their collected order, which no minibatch statistic can see.
+    """
+    return jnp.argsort(jax.random.bits(key, (n,), jnp.uint32))
+
+
 def _gaussian_logp(a, mean, log_std):
     log_std = _jax.lead(log_std, a)
     return jnp.sum(-0.5 * ((a - mean) / jnp.exp(log_std)) ** 2 - log_std - 0.5 * math.log(2 * math.pi), axis=-1)
@@ -201,7 +212,7 @@ class PPO:
             return (optax.apply_updates(p, updates), opt_state), (pg, vf)
 
         def epoch(carry, k):
-            perm = jax.random.permutation(k, self.per_update)
+            perm = _shuffle(k, self.per_update)
             mbs = jax.tree.map(lambda x: x[perm].reshape((kw["n_minibatches"], -1) + x.shape[1:]), batch)
             return jax.lax.scan(minibatch, carry, mbs)
 
