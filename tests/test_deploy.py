@@ -5,6 +5,8 @@ loop test checks the claim the loop exists for: the identified model tracks clea
 the plant than the nominal one, and close to the true one.
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -131,3 +133,27 @@ def test_transfer_gap_is_paired_target_by_target():
     # distance changes over the 4 targets finite in both: +0.01, +0.05, -0.03, -0.03
     np.testing.assert_allclose(t["distance_change_mean_m"], 0.0, atol=1e-15)
     np.testing.assert_allclose(t["distance_change_median_m"], -0.01, rtol=1e-12)
+
+
+def test_pool_transfer_gaps_over_loops(tmp_path, capsys):
+    """Hand-computed: three loops' nominal success changes -0.04, -0.01, -0.07 -> mean -0.04,
+    SE = std(ddof=1) / sqrt(3) = 0.03 / sqrt(3); the CLI's --pool prints the same numbers."""
+    def loop(nominal, true):
+        return {"models": {name: {"reach": {"policy": {"transfer": {"success_change": sc, "distance_change_mean_m": dc}}}}
+                           for name, (sc, dc) in (("nominal", nominal), ("true", true))}}
+    results = [loop((-0.04, 0.006), (0.01, 0.0)), loop((-0.01, 0.002), (0.0, 0.001)), loop((-0.07, 0.010), (-0.01, -0.001))]
+    pooled = deploy.pool_transfer_gaps(results)
+    sc = pooled["nominal"]["success_change"]
+    assert sc["per_loop"] == [-0.04, -0.01, -0.07]
+    np.testing.assert_allclose(sc["mean"], -0.04, rtol=1e-12)
+    np.testing.assert_allclose(sc["se_between_loops"], 0.03 / np.sqrt(3), rtol=1e-12)
+    np.testing.assert_allclose(pooled["true"]["distance_change_mean_m"]["mean"], 0.0, atol=1e-15)
+    folders = []
+    for i, r in enumerate(results):
+        folders.append(tmp_path / f"loop{i}")
+        folders[-1].mkdir()
+        (folders[-1] / "results.json").write_text(json.dumps(r))
+    assert deploy.main(["--pool", *map(str, folders)]) == 0
+    out = capsys.readouterr().out
+    assert "| nominal | -4.0 / -1.0 / -7.0 | -4.0 (1.7) |" in out
+    assert deploy.main(["--pool", str(tmp_path / "missing")]) == 2

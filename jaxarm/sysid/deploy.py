@@ -44,7 +44,7 @@ import numpy as np
 import yaml
 
 __all__ = ["perturbed_robot", "MujocoPlant", "TrackingResult", "track", "reach_params", "heldout_episodes",
-           "evaluate_reach", "transfer_gap",
+           "evaluate_reach", "transfer_gap", "pool_transfer_gaps",
            "baseline_policy", "torque_prediction_rmse", "DeployConfigError", "validate_config", "run_loop", "main",
            "DEFAULTS"]
 
@@ -859,19 +859,74 @@ def _plot(path, runs, rows, cfg):
 
 # ---------------------------------------------------------------- command line
 
+def pool_transfer_gaps(results: list[dict]) -> dict:
+    """The paired transfer gaps of several loops (e.g. one per training seed), per model.
+
+    ``results``: ``results.json`` dicts of loops with a trained policy. For each model (nominal,
+    identified, true): every loop's success change [points] and mean distance change [m], and
+    their mean over the loops with the standard error of that mean (spread between loops: each
+    seed's policy is one draw of what training gives).
+    """
+    pooled = {}
+    for name in results[0]["models"]:
+        gaps = [r["models"][name]["reach"]["policy"]["transfer"] for r in results]
+        entry = {}
+        for key in ("success_change", "distance_change_mean_m"):
+            values = np.array([g[key] for g in gaps], dtype=float)
+            se = float(values.std(ddof=1) / np.sqrt(values.size)) if values.size > 1 else float("nan")
+            entry[key] = {"per_loop": values.tolist(), "mean": float(values.mean()), "se_between_loops": se}
+        pooled[name] = entry
+    return pooled
+
+
+def _pool_table(pooled: dict, folders) -> str:
+    lines = [f"Paired transfer gap (jaxarm -> plant) over {len(folders)} loops: {', '.join(map(str, folders))}", "",
+             "| model the policy was trained on | success change per loop [points] | mean (SE) | "
+             "mean distance change per loop [mm] | mean (SE) |", "|---|---|---|---|---|"]
+    for name, e in pooled.items():
+        sc, dc = e["success_change"], e["distance_change_mean_m"]
+        lines.append(f"| {name} | {' / '.join(f'{100 * v:+.1f}' for v in sc['per_loop'])} | "
+                     f"{100 * sc['mean']:+.1f} ({100 * sc['se_between_loops']:.1f}) | "
+                     f"{' / '.join(f'{1e3 * v:+.1f}' for v in dc['per_loop'])} | "
+                     f"{1e3 * dc['mean']:+.1f} ({1e3 * dc['se_between_loops']:.1f}) |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxarm.sysid.deploy", description=__doc__.splitlines()[0])
-    parser.add_argument("config", help="YAML config (see configs/deploy/)")
+    parser.add_argument("config", nargs="?", help="YAML config (see configs/deploy/)")
     parser.add_argument("--output", help="run folder (default: the config's 'output')")
+    parser.add_argument("--train-seed", type=int, default=None,
+                        help="seed of the trained policies (appended to reach.train.overrides as seed=N)")
+    parser.add_argument("--pool", nargs="+", metavar="RUN_DIR",
+                        help="instead of running: pool the paired transfer gaps of finished loops (their results.json)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     from jaxarm.sysid.cli import ConfigError
 
+    if args.pool:
+        missing = [d for d in args.pool if not (Path(d) / "results.json").is_file()]
+        if missing:
+            print(f"jaxarm.sysid.deploy: error: --pool: no results.json in {missing}", file=sys.stderr)
+            return 2
+        results = [json.loads((Path(d) / "results.json").read_text()) for d in args.pool]
+        if not all(all("transfer" in m.get("reach", {}).get("policy", {}) for m in r["models"].values()) for r in results):
+            print("jaxarm.sysid.deploy: error: --pool: every loop needs a trained policy (reach.train)", file=sys.stderr)
+            return 2
+        print(_pool_table(pool_transfer_gaps(results), args.pool))
+        return 0
+    if args.config is None:
+        parser.error("a config is required (or --pool RUN_DIR ...)")
     try:
         path = Path(args.config)
         if not path.is_file():
             raise DeployConfigError(f"config {str(path)!r} does not exist")
         config = yaml.safe_load(path.read_text()) or {}
+        if args.train_seed is not None:
+            train = (config.get("reach") or {}).get("train")
+            if not isinstance(train, dict):
+                raise DeployConfigError(f"--train-seed={args.train_seed}: the config has no reach.train section")
+            train["overrides"] = list(train.get("overrides") or []) + [f"seed={args.train_seed}"]
         results = run_loop(config, args.output, progress=not args.no_progress)
     except (DeployConfigError, ConfigError) as err:
         print(f"jaxarm.sysid.deploy: error: {err}", file=sys.stderr)
