@@ -33,14 +33,15 @@ def measure(robot, action_mode, num_envs, steps, repeats):
         def body(carry, k):
             keys_, states_ = carry
             actions = jax.random.uniform(k, (num_envs, robot.dof), minval=-1.0, maxval=1.0)
-            keys_, states_, *_, reward, _, _, _ = task.step(keys_, states_, actions)
-            return (keys_, states_), reward.sum()
-        (keys, states), _ = jax.lax.scan(body, (keys, states), jax.random.split(key, steps))
-        return keys, states
+            keys_, states_, next_obs, _, reward, _, _, _ = task.step(keys_, states_, actions)
+            # Consume the observations as the trainers do: unused, XLA would drop their kinematics.
+            return (keys_, states_), reward.sum() + next_obs.sum()
+        (keys, states), sums = jax.lax.scan(body, (keys, states), jax.random.split(key, steps))
+        return keys, states, sums.sum()
 
     scan = jax.jit(run, compiler_options=jaxarm.sim.FAST_MATH)
     t0 = time.perf_counter()
-    keys, states = jax.block_until_ready(scan(keys, states, jax.random.PRNGKey(1)))
+    keys, states, _ = jax.block_until_ready(scan(keys, states, jax.random.PRNGKey(1)))
     compile_s = time.perf_counter() - t0
     step_s = best_time(lambda: scan(keys, states, jax.random.PRNGKey(2)), repeats)
 

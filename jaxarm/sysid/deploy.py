@@ -899,17 +899,19 @@ def main(argv=None) -> int:
     parser.add_argument("--train-seed", type=int, default=None,
                         help="seed of the trained policies (appended to reach.train.overrides as seed=N)")
     parser.add_argument("--pool", nargs="+", metavar="RUN_DIR",
-                        help="instead of running: pool the paired transfer gaps of finished loops (their results.json)")
+                        help="instead of running: pool the paired transfer gaps of finished loops (run folders "
+                             "or their results.json files)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     from jaxarm.sysid.cli import ConfigError
 
     if args.pool:
-        missing = [d for d in args.pool if not (Path(d) / "results.json").is_file()]
+        files = [Path(d) if Path(d).is_file() else Path(d) / "results.json" for d in args.pool]
+        missing = [str(f) for f in files if not f.is_file()]
         if missing:
-            print(f"jaxarm.sysid.deploy: error: --pool: no results.json in {missing}", file=sys.stderr)
+            print(f"jaxarm.sysid.deploy: error: --pool: no such results file {missing}", file=sys.stderr)
             return 2
-        results = [json.loads((Path(d) / "results.json").read_text()) for d in args.pool]
+        results = [json.loads(f.read_text()) for f in files]
         if not all(all("transfer" in m.get("reach", {}).get("policy", {}) for m in r["models"].values()) for r in results):
             print("jaxarm.sysid.deploy: error: --pool: every loop needs a trained policy (reach.train)", file=sys.stderr)
             return 2
