@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     ax.set_ylabel("held-out success rate")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(args.title, fontsize=10)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower right")  # the curves rise from the lower left
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
     print(f"plot: {args.out}")
