@@ -209,24 +209,22 @@ def link_transform(robot: Robot, i: int, qi: jax.Array) -> jax.Array:
     return _rows_to_matrix(joint_transform_rows(robot, i, qi), robot.mass.dtype)
 
 
-def _frame_rows(robot: Robot, q: jax.Array):
-    """Rows of ``H_0^0 (identity), H_1^0, ..., H_n^0``, composed joint by joint.
+def _tip_rows(robot: Robot, q: jax.Array):
+    """Rows of the tool-tip pose ``H_n^0 · tool``, composed joint by joint.
 
     Composing rows (scalar products that skip the structural zeros and ones) instead of
-    multiplying stacked 4x4 matrices matters under ``vmap``: a batch of 4x4 ``dot``s runs at
-    ~4 us per 4-DOF arm on XLA:CPU, the rows at a few tens of ns (docs/envs.md, throughput).
+    multiplying 4x4 matrices matters under ``vmap``: a batch of 4x4 ``dot``s runs at ~4 us per
+    4-DOF arm on XLA:CPU, the rows at a few tens of ns (the envs' observation and reward,
+    docs/envs.md). ``forward_kinematics`` keeps the matrix products: the reference dynamics
+    differentiate it twice (Christoffel symbols), and nested ``jacfwd`` of the scalar rows
+    compiles 3-5x slower (panda's forward dynamics: 2.7 s -> 14.5 s).
     """
     rows = IDENTITY_ROWS
-    frames = [rows]
     for i in range(robot.dof):
         rows = compose_rows(rows, joint_transform_rows(robot, i, q[i]))
-        frames.append(rows)
-    return frames
-
-
-def _matrix_rows(pose):
-    """Rows ``(R 9-tuple, p 3-tuple)`` of a (4, 4) rigid transform."""
-    return tuple(pose[r, c] for r in range(3) for c in range(3)), tuple(pose[r, 3] for r in range(3))
+    tool = robot.tool
+    return compose_rows(rows, (tuple(tool[r, c] for r in range(3) for c in range(3)),
+                               tuple(tool[r, 3] for r in range(3))))
 
 
 def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
@@ -240,15 +238,18 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
         (n+1, 4, 4) stack ``H_0^0 (identity), H_1^0, ..., H_n^0``.
     """
     check_joint_vectors("forward_kinematics", robot, q=q)
-    dtype = robot.mass.dtype
-    return jnp.stack([_rows_to_matrix(rows, dtype) for rows in _frame_rows(robot, q)])
+    frame = jnp.eye(4, dtype=robot.mass.dtype)
+    frames = [frame]
+    for i in range(robot.dof):
+        frame = frame @ link_transform(robot, i, q[i])
+        frames.append(frame)
+    return jnp.stack(frames)
 
 
 def end_effector_pose(robot: Robot, q: jax.Array) -> jax.Array:
-    """(4, 4) pose of the tool tip in the base frame: ``H_n^0 @ robot.tool``."""
+    """(4, 4) pose of the tool tip in the base frame: ``H_n^0 @ robot.tool`` (composed as rows)."""
     check_joint_vectors("end_effector_pose", robot, q=q)
-    rows = compose_rows(_frame_rows(robot, q)[-1], _matrix_rows(robot.tool))
-    return _rows_to_matrix(rows, robot.mass.dtype)
+    return _rows_to_matrix(_tip_rows(robot, q), robot.mass.dtype)
 
 
 def end_effector_position(robot: Robot, q: jax.Array) -> jax.Array:
