@@ -452,6 +452,11 @@ _TRAIN = {"config": None, "overrides": []}
 _FREE_FORM = {("sysid",)}          # passed on to jaxarm-sysid, which validates it
 
 
+def _standard_error(values: np.ndarray) -> float:
+    """Standard error of the mean of ``values`` (sample std, ddof=1); NaN below two values."""
+    return float(values.std(ddof=1) / np.sqrt(values.size)) if values.size > 1 else float("nan")
+
+
 def transfer_gap(sim_distances, plant_distances, threshold: float) -> dict:
     """What moving one policy from jaxarm (its training model) to the plant costs, target by target.
 
@@ -471,11 +476,11 @@ def transfer_gap(sim_distances, plant_distances, threshold: float) -> dict:
     finite = np.isfinite(sim_d) & np.isfinite(plant_d)
     delta = plant_d[finite] - sim_d[finite]
     return {"n_targets": int(n), "success_change": float(change.mean()),
-            "success_change_se": float(change.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan"),
+            "success_change_se": _standard_error(change),
             "lost": int(np.sum(sim_ok & ~plant_ok)), "gained": int(np.sum(~sim_ok & plant_ok)),
             "distance_change_median_m": float(np.median(delta)) if delta.size else float("nan"),
             "distance_change_mean_m": float(np.mean(delta)) if delta.size else float("nan"),
-            "distance_change_mean_se_m": float(delta.std(ddof=1) / np.sqrt(delta.size)) if delta.size > 1 else float("nan")}
+            "distance_change_mean_se_m": _standard_error(delta)}
 
 
 def _validate(section, defaults, prefix):
@@ -873,8 +878,8 @@ def pool_transfer_gaps(results: list[dict]) -> dict:
         entry = {}
         for key in ("success_change", "distance_change_mean_m"):
             values = np.array([g[key] for g in gaps], dtype=float)
-            se = float(values.std(ddof=1) / np.sqrt(values.size)) if values.size > 1 else float("nan")
-            entry[key] = {"per_loop": values.tolist(), "mean": float(values.mean()), "se_between_loops": se}
+            entry[key] = {"per_loop": values.tolist(), "mean": float(values.mean()),
+                          "se_between_loops": _standard_error(values)}
         pooled[name] = entry
     return pooled
 
