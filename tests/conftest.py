@@ -16,7 +16,9 @@ envs' packed step, which stacked bool and float outputs, was fixed.) The rest of
 not been run strict.
 """
 
+import importlib.util
 import os
+import pathlib
 
 import pytest
 
@@ -31,8 +33,15 @@ import pytest
 # with 2 xdist workers on 2 cores there is no idle core to hand off to anyway). The benchmarks, which
 # time speed, never run under these flags. Set before jax starts its backend (on first use);
 # subprocesses started by the tests inherit them. Flags the user set come first.
-_TEST_XLA_FLAGS = ("--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true "
-                   "--xla_cpu_use_fusion_emitters=false --xla_cpu_multi_thread_eigen=false")
+# The compile-speed options are jaxarm._xla.ONE_OFF's (one definition), written as flags here. The
+# file is loaded on its own: importing the jaxarm package could start jax's backend before XLA_FLAGS.
+_spec = importlib.util.spec_from_file_location("_jaxarm_xla", pathlib.Path(__file__).parents[1] / "jaxarm" / "_xla.py")
+_xla = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_xla)
+ONE_OFF = _xla.ONE_OFF
+
+_TEST_XLA_FLAGS = " ".join(f"--{name}={str(value).lower()}" for name, value in
+                           {**ONE_OFF, "xla_cpu_multi_thread_eigen": False}.items())
 os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_TEST_XLA_FLAGS}".strip()
 
 # `make test` hands whole modules to the two xdist workers (--dist loadscope: a module's cached
