@@ -90,12 +90,12 @@ def test_jitted_trainer_config_errors(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["reach_jax_ppo_torque", "reach_jax_ppo", "reach_jax_ppo_ur5e"])
-def test_shipped_jax_ppo_config_reaches_95_percent(tmp_path, name):
-    """docs/envs.md's jitted-PPO rows (rrpr, torque and PD; the 6-DOF UR5e, PD): >= 95 % on the 200
-    held-out targets.
+@pytest.mark.parametrize("name", ["reach_jax_ppo_torque", "reach_jax_ppo", "reach_jax_ppo_ur5e", "reach_apg"])
+def test_shipped_jitted_trainer_config_reaches_95_percent(tmp_path, name):
+    """docs/envs.md's jitted-PPO rows (rrpr, torque and PD; the 6-DOF UR5e, PD) and the jax.APG row
+    (rrpr, PD): >= 95 % on the 200 held-out targets.
 
-    3-8 min each on 2 cores for rrpr (6.1M / 4.1M env steps), ~14 min for the UR5e (8.2M);
+    A few minutes each on 2 cores for the PPO configs (4.1M-8.2M env steps), ~43 min for APG (1.92M);
     float32, as the CLI runs them.
     """
     from pathlib import Path
