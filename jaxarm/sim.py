@@ -169,8 +169,8 @@ def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_r
 def _accel_rows_jvp(structure, formulation, primals, tangents):
     robot, qs, vs, taus, w, zeta = primals
     stacked = lambda r, q, v, u, w_, z_: _reference_acceleration(r, jnp.stack(q), jnp.stack(v), jnp.stack(u), w_, z_)
-    _, tangent = jax.jvp(stacked, primals, tangents)
-    return _accel_rows(structure, *primals, formulation), tuple(tangent[j] for j in range(robot.dof))
+    primal, tangent = jax.jvp(stacked, primals, tangents)
+    return tuple(primal[j] for j in range(robot.dof)), tuple(tangent[j] for j in range(robot.dof))
 
 
 def accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation=None):
