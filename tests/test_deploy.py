@@ -157,3 +157,14 @@ def test_pool_transfer_gaps_over_loops(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| nominal | -4.0 / -1.0 / -7.0 | -4.0 (1.7) |" in out
     assert deploy.main(["--pool", str(tmp_path / "missing")]) == 2
+    assert "tight" not in out  # loops without the tight threshold's change: the table leaves it out
+
+    # Loops that also carry the paired change within the tight threshold get its column.
+    for r, tight in zip(results, (-0.20, -0.10, -0.30)):
+        for name, model in r["models"].items():
+            model["reach"]["policy"]["transfer_tight"] = {"success_change": tight if name == "nominal" else 0.0}
+    pooled = deploy.pool_transfer_gaps(results)
+    np.testing.assert_allclose(pooled["nominal"]["success_change_tight"]["mean"], -0.20, rtol=1e-12)
+    np.testing.assert_allclose(pooled["nominal"]["success_change_tight"]["se_between_loops"], 0.1 / np.sqrt(3), rtol=1e-12)
+    table = deploy._pool_table(pooled, folders)
+    assert "| nominal | -4.0 / -1.0 / -7.0 | -4.0 (1.7) | -20.0 / -10.0 / -30.0 | -20.0 (5.8) | +6.0 / +2.0 / +10.0 | +6.0 (2.3) |" in table

@@ -729,8 +729,11 @@ def run_loop(config: dict, output: str | Path | None = None, progress: bool = Tr
                                                   timesteps=tp["timesteps"],
                                                   success_in_jaxarm=tp["sim_eval"]["success_rate"],
                                                   env_kwargs=tp["env_kwargs"],
+                                                  distances_in_jaxarm=tp["sim_eval"]["distances"],
                                                   transfer=transfer_gap(tp["sim_eval"]["distances"], r["distances"],
-                                                                        r["threshold"]))
+                                                                        r["threshold"]),
+                                                  transfer_tight=transfer_gap(tp["sim_eval"]["distances"],
+                                                                              r["distances"], rc["tight_threshold"]))
             rows[name] = row
 
         param_err = _parameter_errors(models)
@@ -819,12 +822,19 @@ def _table(results) -> str:
                          for n in names) if "policy" in reach_cols else "") + ".")
     transfer = [(n, rows[n]["reach"]["policy"].get("transfer")) for n in names if "policy" in rows[n].get("reach", {})]
     if transfer and all(t for _, t in transfer):
+        first = rows[transfer[0][0]]["reach"]["policy"]
+        thresholds = f"{100 * first['threshold']:g} cm" + (f" / {100 * tight:g} cm" if "transfer_tight" in first else "")
         notes += ["", "Trained policy, paired on the same held-out episodes, jaxarm (its training model) -> plant:", "",
-                  "| model the policy was trained on | success change (SE) | targets lost / gained | "
-                  "distance change: median, mean (SE) [mm] |", "|---|---|---|---|"]
+                  f"| model the policy was trained on | success change within {thresholds} (SE) | targets lost / "
+                  "gained | distance change: median, mean (SE) [mm] |", "|---|---|---|---|"]
         for n, t in transfer:
-            notes.append(f"| {n} | {100 * t['success_change']:+.1f} points ({100 * t['success_change_se']:.1f}) | "
-                         f"{t['lost']} / {t['gained']} | {1e3 * t['distance_change_median_m']:+.2f}, "
+            t_tight = rows[n]["reach"]["policy"].get("transfer_tight")
+            change = lambda g: f"{100 * g['success_change']:+.1f} ({100 * g['success_change_se']:.1f})"
+            lost = lambda g: f"{g['lost']} / {g['gained']}"
+            notes.append(f"| {n} | {change(t)}" + (f" / {change(t_tight)}" if t_tight else "") + " points | "
+                         f"{lost(t)}" + (f" ({100 * first['threshold']:g} cm), {lost(t_tight)} ({100 * tight:g} cm)"
+                                         if t_tight else "") + " | "
+                         f"{1e3 * t['distance_change_median_m']:+.2f}, "
                          f"{1e3 * t['distance_change_mean_m']:+.2f} ({1e3 * t['distance_change_mean_se_m']:.2f}) |")
         notes.append("")
     notes.append(f"Total wall time {results['times_s']['total_s']:.0f} s ({results['date']}).")
@@ -873,27 +883,36 @@ def pool_transfer_gaps(results: list[dict]) -> dict:
     seed's policy is one draw of what training gives).
     """
     pooled = {}
+    tight = all("transfer_tight" in m["reach"]["policy"] for r in results for m in r["models"].values())
     for name in results[0]["models"]:
-        gaps = [r["models"][name]["reach"]["policy"]["transfer"] for r in results]
+        policies = [r["models"][name]["reach"]["policy"] for r in results]
         entry = {}
-        for key in ("success_change", "distance_change_mean_m"):
-            values = np.array([g[key] for g in gaps], dtype=float)
-            entry[key] = {"per_loop": values.tolist(), "mean": float(values.mean()),
-                          "se_between_loops": _standard_error(values)}
+        keys = [("success_change", "transfer", "success_change"), ("distance_change_mean_m", "transfer",
+                                                                   "distance_change_mean_m")]
+        if tight:  # loops since 2026-12-17 also carry the change in success within reach.tight_threshold
+            keys.append(("success_change_tight", "transfer_tight", "success_change"))
+        for label, section, key in keys:
+            values = np.array([p[section][key] for p in policies], dtype=float)
+            entry[label] = {"per_loop": values.tolist(), "mean": float(values.mean()),
+                            "se_between_loops": _standard_error(values)}
         pooled[name] = entry
     return pooled
 
 
 def _pool_table(pooled: dict, folders) -> str:
+    tight = all("success_change_tight" in e for e in pooled.values())
+    head = ["model the policy was trained on", "success change per loop [points]", "mean (SE)"]
+    head += ["success change within the tight threshold per loop [points]", "mean (SE)"] if tight else []
+    head += ["mean distance change per loop [mm]", "mean (SE)"]
     lines = [f"Paired transfer gap (jaxarm -> plant) over {len(folders)} loops: {', '.join(map(str, folders))}", "",
-             "| model the policy was trained on | success change per loop [points] | mean (SE) | "
-             "mean distance change per loop [mm] | mean (SE) |", "|---|---|---|---|---|"]
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    cells = lambda e, scale: [" / ".join(f"{scale * v:+.1f}" for v in e["per_loop"]),
+                              f"{scale * e['mean']:+.1f} ({scale * e['se_between_loops']:.1f})"]
     for name, e in pooled.items():
-        sc, dc = e["success_change"], e["distance_change_mean_m"]
-        lines.append(f"| {name} | {' / '.join(f'{100 * v:+.1f}' for v in sc['per_loop'])} | "
-                     f"{100 * sc['mean']:+.1f} ({100 * sc['se_between_loops']:.1f}) | "
-                     f"{' / '.join(f'{1e3 * v:+.1f}' for v in dc['per_loop'])} | "
-                     f"{1e3 * dc['mean']:+.1f} ({1e3 * dc['se_between_loops']:.1f}) |")
+        row = [name, *cells(e["success_change"], 100)]
+        row += cells(e["success_change_tight"], 100) if tight else []
+        row += cells(e["distance_change_mean_m"], 1e3)
+        lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
