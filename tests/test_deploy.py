@@ -103,6 +103,21 @@ def test_full_loop_on_rrpr(tmp_path):
     assert osc["identified"] < osc["nominal"], osc
 
 
+@pytest.mark.slow
+def test_low_rate_policies_separate_the_models_within_1_cm(tmp_path):
+    """configs/deploy/rrpr_jax_ppo_10hz.yaml, training seed 0 (~8 min on 2 cores): moved from its model to
+    the plant, the nominal model's 10 Hz policy loses far more targets within 1 cm than the identified
+    model's (2026-12-17, seeds 0 / 1 / 2: -20.5 / -27.5 / -43.0 points against -1.0 / -4.5 / -6.0)."""
+    import yaml
+
+    config = yaml.safe_load(open("configs/deploy/rrpr_jax_ppo_10hz.yaml"))
+    config["reach"]["train"]["overrides"] = [*config["reach"]["train"]["overrides"], "seed=0"]
+    results = deploy.run_loop(config, tmp_path, progress=False)
+    tight = {name: row["reach"]["policy"]["transfer_tight"]["success_change"] for name, row in results["models"].items()}
+    assert tight["nominal"] < tight["identified"] - 0.10, tight
+    assert abs(tight["identified"] - tight["true"]) < 0.10, tight
+
+
 def test_reach_episodes_are_those_of_the_training_evaluation(nominal):
     """evaluate_reach starts from jaxarm-train's held-out episodes: the SB3 VecEnv's reset with the same seeds."""
     from jaxarm.envs.sb3 import JaxVecEnv
