@@ -23,13 +23,18 @@ Transforms are carried as rows: a rotation is a row-major 9-tuple and a translat
 3-tuple of scalars. Entries that are structurally zero or one (the ``0`` and ``1`` of
 ``Rx(alpha)``, an identity ``post``) are Python numbers, and the products below skip them, so
 the composed DH transform costs what the hand-expanded DH matrix did. The same rows serve
-the reference path (stacked into 4x4 arrays here) and the scalar fast path (``jaxarm._fast``).
+the reference path and the scalar fast path (``jaxarm._fast``). The reference path evaluates them
+once per joint type, on (g,) arrays over all joints of that type, and stacks them into 4x4 arrays
+(``_joint_group_matrices``): per joint, a URDF arm's placements cost ~100 scalar operations, which
+the reference dynamics then differentiate three times over (so101's regressor: 13 000 jaxpr equations
+with the rows evaluated joint by joint, 4 200 type by type; 2026-12-17).
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxarm._shapes import check_joint_index, check_joint_vectors, check_scalar
 from jaxarm.robot import Robot
@@ -109,9 +114,13 @@ def _jnp_sincos(x):
 _Z_AXIS = (0.0, 0.0, 1.0)
 
 
-def _joint_parts(robot: Robot, i: int, sincos):
-    """(pre rows or None, axis 3-tuple, offset, post rows or None) of joint ``i``; see the module doc."""
-    revolute = robot.joint_types[i] == "R"
+def _joint_parts(robot: Robot, i, sincos, revolute: bool | None = None):
+    """(pre rows or None, axis 3-tuple, offset, post rows or None) of joint ``i``; see the module doc.
+
+    ``i`` is a joint index, or a slice / integer index array selecting several joints of one type
+    (``revolute`` then given): every entry is then a (g,) array over those joints (``_joint_group_matrices``).
+    """
+    revolute = robot.joint_types[i] == "R" if revolute is None else revolute
     if robot.convention == "placement":
         rot = tuple(robot.placement_rotation[i, r, c] for r in range(3) for c in range(3))
         pre = (rot, tuple(robot.placement_xyz[i, k] for k in range(3)))
@@ -149,16 +158,18 @@ def _motion_rows(revolute: bool, axis, x, sincos):
     return rot, (0.0, 0.0, 0.0)
 
 
-def joint_transform_rows(robot: Robot, i: int, qi, sincos=_jnp_sincos):
+def joint_transform_rows(robot: Robot, i: int, qi, sincos=_jnp_sincos, revolute: bool | None = None):
     """``A_i(q_i)`` of joint ``i`` as rows ``(R 9-tuple, p 3-tuple)``; the one joint model.
 
     Args:
         robot: the model; i: joint index (0-based, static); qi: () joint variable [rad | m].
         sincos: ``x -> (sin x, cos x)``; the fast path passes a vectorisable polynomial.
+        revolute: with ``i`` a slice or index array of joints of one type (their entries and ``qi``
+            then (g,) arrays): whether they are revolute.
     """
-    pre, axis, offset, post = _joint_parts(robot, i, sincos)
+    pre, axis, offset, post = _joint_parts(robot, i, sincos, revolute)
     x = qi if _is_const(offset, 0) else qi + offset
-    rows = _motion_rows(robot.joint_types[i] == "R", axis, x, sincos)
+    rows = _motion_rows(robot.joint_types[i] == "R" if revolute is None else revolute, axis, x, sincos)
     if pre is not None:
         rows = compose_rows(pre, rows)
     if post is not None:
@@ -227,6 +238,34 @@ def _tip_rows(robot: Robot, q: jax.Array):
                                tuple(tool[r, 3] for r in range(3))))
 
 
+def _joint_group_matrices(robot: Robot, q: jax.Array) -> list:
+    """The n link transforms ``A_i(q_i)`` as (4, 4) arrays, from ``joint_transform_rows`` evaluated once per
+    joint type on (g,) arrays over all joints of that type (instead of once per joint).
+
+    Same arithmetic, entry by entry, as ``link_transform`` of each joint; a fraction of the operations for
+    the reference dynamics to trace and differentiate (a URDF arm's placements are ~100 scalar
+    operations per joint, so per-joint rows made so101's regressor 13 000 jaxpr equations).
+    """
+    dtype = robot.mass.dtype
+    matrices = [None] * robot.dof
+    for revolute in (True, False):
+        joints = [i for i, t in enumerate(robot.joint_types) if (t == "R") == revolute]
+        if not joints:
+            continue
+        index = slice(None) if len(joints) == robot.dof else np.asarray(joints)
+        rot, pos = joint_transform_rows(robot, index, q[index], revolute=revolute)
+        entries = [rot[3 * r + c] for r in range(3) for c in range(3)] + list(pos)
+        g = len(joints)
+        entries = [jnp.broadcast_to(jnp.asarray(x, dtype=dtype), (g,)) for x in entries]
+        top = jnp.stack([entries[3 * r + c] if c < 3 else entries[9 + r] for r in range(3) for c in range(4)],
+                        axis=-1).reshape(g, 3, 4)
+        bottom = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 0.0, 1.0], dtype=dtype), (g, 1, 4))
+        stacked = jnp.concatenate([top, bottom], axis=1)
+        for k, i in enumerate(joints):
+            matrices[i] = stacked[k]
+    return matrices
+
+
 def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     """Frames of the arm in the base frame.
 
@@ -240,8 +279,8 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     check_joint_vectors("forward_kinematics", robot, q=q)
     frame = jnp.eye(4, dtype=robot.mass.dtype)
     frames = [frame]
-    for i in range(robot.dof):
-        frame = frame @ link_transform(robot, i, q[i])
+    for link in _joint_group_matrices(robot, q):
+        frame = frame @ link
         frames.append(frame)
     return jnp.stack(frames)
 
