@@ -90,7 +90,8 @@ def test_jitted_trainer_config_errors(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["reach_jax_ppo_torque", "reach_jax_ppo", "reach_jax_ppo_ur5e", "reach_apg"])
+@pytest.mark.parametrize("name", ["reach_jax_ppo_torque", "reach_jax_ppo", "reach_jax_ppo_fast", "reach_jax_ppo_ur5e",
+                                  "reach_apg"])
 def test_shipped_jitted_trainer_config_reaches_95_percent(tmp_path, name):
     """docs/envs.md's jitted-PPO rows (rrpr, torque and PD; the 6-DOF UR5e, PD) and the jax.APG row
     (rrpr, PD): >= 95 % on the 200 held-out targets.
