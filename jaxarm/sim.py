@@ -147,7 +147,9 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
 # Values from the fast row path; derivatives (forward and, by transposition, reverse) from the
 # reference path. Both are the same function, so the derivative is exact (tested against finite
 # differences); reverse-mode AD *through* the row program yields programs that XLA:CPU needs
-# minutes to compile (docs/simulator.md).
+# minutes to compile (docs/simulator.md). Under AD the rule's primal is the reference value its JVP
+# computes anyway (equal to the row value to round-off): tracing the row program a second time
+# there made gradient programs ~25 % larger (2026-12-17).
 # The reference JVP reads every entry from the robot, structural ones included: derivatives with
 # respect to a folded entry (a zero COM component) are those of the physics, not zero.
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 7))
