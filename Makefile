@@ -1,6 +1,8 @@
 # Two commands on a fresh clone:  `make demo`  and  `make test`.
 # Each creates .venv itself with every extra (".[dev]"). torch is installed first from its CPU
 # build so that stable-baselines3's dependency on torch never pulls a multi-GB CUDA build.
+# --no-compile: pip does not byte-compile every installed file (torch's install 52 s -> 15 s); Python
+# compiles the modules it imports on first use.
 # `make check-install`: `pip install .` (the core, no extra) into an empty venv and check it.
 PY      ?= python3
 VENV    := .venv
@@ -12,8 +14,8 @@ STAMP   := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q --no-compile "$(TORCH)"
+	$(BIN)/pip install -q --no-compile -e ".[dev]"
 	touch $(STAMP)
 
 venv: $(STAMP)
