@@ -167,9 +167,11 @@ def joint_transform_rows(robot: Robot, i: int, qi, sincos=_jnp_sincos, revolute:
         revolute: with ``i`` a slice or index array of joints of one type (their entries and ``qi``
             then (g,) arrays): whether they are revolute.
     """
+    if revolute is None:
+        revolute = robot.joint_types[i] == "R"
     pre, axis, offset, post = _joint_parts(robot, i, sincos, revolute)
     x = qi if _is_const(offset, 0) else qi + offset
-    rows = _motion_rows(robot.joint_types[i] == "R" if revolute is None else revolute, axis, x, sincos)
+    rows = _motion_rows(revolute, axis, x, sincos)
     if pre is not None:
         rows = compose_rows(pre, rows)
     if post is not None:
@@ -177,12 +179,13 @@ def joint_transform_rows(robot: Robot, i: int, qi, sincos=_jnp_sincos, revolute:
     return rows
 
 
-def _rows_to_matrix(rows, dtype):
+def _rows_to_matrix(rows, dtype, shape=()):
+    """(*shape, 4, 4) homogeneous transforms of rows whose entries are numbers or ``shape`` arrays."""
     rot, pos = rows
-    as_array = lambda x: jnp.asarray(x, dtype=dtype)
+    as_array = lambda x: jnp.broadcast_to(jnp.asarray(x, dtype=dtype), shape)
     top = [[as_array(rot[3 * r + c]) for c in range(3)] + [as_array(pos[r])] for r in range(3)]
     bottom = [as_array(0.0), as_array(0.0), as_array(0.0), as_array(1.0)]
-    return jnp.stack([jnp.stack(row) for row in top] + [jnp.stack(bottom)])
+    return jnp.stack([jnp.stack(row, axis=-1) for row in top] + [jnp.stack(bottom, axis=-1)], axis=-2)
 
 
 def joint_placements(robot: Robot):
@@ -253,14 +256,8 @@ def _joint_group_matrices(robot: Robot, q: jax.Array) -> list:
         if not joints:
             continue
         index = slice(None) if len(joints) == robot.dof else np.asarray(joints)
-        rot, pos = joint_transform_rows(robot, index, q[index], revolute=revolute)
-        entries = [rot[3 * r + c] for r in range(3) for c in range(3)] + list(pos)
-        g = len(joints)
-        entries = [jnp.broadcast_to(jnp.asarray(x, dtype=dtype), (g,)) for x in entries]
-        top = jnp.stack([entries[3 * r + c] if c < 3 else entries[9 + r] for r in range(3) for c in range(4)],
-                        axis=-1).reshape(g, 3, 4)
-        bottom = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 0.0, 1.0], dtype=dtype), (g, 1, 4))
-        stacked = jnp.concatenate([top, bottom], axis=1)
+        rows = joint_transform_rows(robot, index, q[index], revolute=revolute)
+        stacked = _rows_to_matrix(rows, dtype, (len(joints),))
         for k, i in enumerate(joints):
             matrices[i] = stacked[k]
     return matrices

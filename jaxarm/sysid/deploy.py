@@ -827,10 +827,10 @@ def _table(results) -> str:
         notes += ["", "Trained policy, paired on the same held-out episodes, jaxarm (its training model) -> plant:", "",
                   f"| model the policy was trained on | success change within {thresholds} (SE) | targets lost / "
                   "gained | distance change: median, mean (SE) [mm] |", "|---|---|---|---|"]
+        change = lambda g: f"{100 * g['success_change']:+.1f} ({100 * g['success_change_se']:.1f})"
+        lost = lambda g: f"{g['lost']} / {g['gained']}"
         for n, t in transfer:
             t_tight = rows[n]["reach"]["policy"].get("transfer_tight")
-            change = lambda g: f"{100 * g['success_change']:+.1f} ({100 * g['success_change_se']:.1f})"
-            lost = lambda g: f"{g['lost']} / {g['gained']}"
             notes.append(f"| {n} | {change(t)}" + (f" / {change(t_tight)}" if t_tight else "") + " points | "
                          f"{lost(t)}" + (f" ({100 * first['threshold']:g} cm), {lost(t_tight)} ({100 * tight:g} cm)"
                                          if t_tight else "") + " | "
