@@ -1,8 +1,8 @@
 # The fastest trainer: reach_jax_ppo.yaml (jitted PPO, rrpr, PD action mode, 64x64 nets) with ONE epoch
 # of 16 minibatches per update instead of four, learning rate 3e-3, and three times the env steps
-# (12.3 M). Each update (1024 envs x 25 steps, then GAE and the epoch) costs ~60 ms instead of ~150 ms,
-# so training runs at ~300 k env steps/s; it needs more env steps to reach 95 % but fewer seconds
-# (docs/envs.md). total_timesteps must be a multiple of n_envs * n_steps.
+# (12.3 M). Each update (1024 envs x 25 steps, then GAE and the epoch) is cheaper, so training ran at
+# 264-329 k env steps/s against 103-124 k over 3 seeds; it needs more env steps to reach 95 % but fewer
+# seconds (docs/envs.md, 2026-12-17). total_timesteps must be a multiple of n_envs * n_steps.
 # Run: python -m jaxarm.train configs/reach_jax_ppo_fast.yaml
 env_id: jaxarm/Reach-v0
 env_kwargs: {robot: rrpr, action_mode: pd, horizon: 50}

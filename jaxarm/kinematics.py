@@ -27,7 +27,7 @@ the reference path and the scalar fast path (``jaxarm._fast``). The reference pa
 once per joint type, on (g,) arrays over all joints of that type, and stacks them into 4x4 arrays
 (``_joint_group_matrices``): per joint, a URDF arm's placements cost ~100 scalar operations, which
 the reference dynamics then differentiate three times over (so101's regressor: 13 000 jaxpr equations
-with the rows evaluated joint by joint, 4 200 type by type; 2026-12-17).
+with the rows evaluated joint by joint, 4 300 type by type: ``bench/program_size.py``).
 """
 
 from __future__ import annotations

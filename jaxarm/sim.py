@@ -149,7 +149,7 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
 # differences); reverse-mode AD *through* the row program yields programs that XLA:CPU needs
 # minutes to compile (docs/simulator.md). Under AD the rule's primal is the reference value its JVP
 # computes anyway (equal to the row value to round-off): tracing the row program a second time
-# there made gradient programs ~25 % larger (2026-12-17).
+# there made gradient programs ~30 % larger (bench/program_size.py, 2026-12-17).
 # The reference JVP reads every entry from the robot, structural ones included: derivatives with
 # respect to a folded entry (a zero COM component) are those of the physics, not zero.
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 7))
