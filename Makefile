@@ -1,6 +1,7 @@
 # Two commands on a fresh clone:  `make demo`  and  `make test`.
-# Each creates .venv itself with every extra (".[dev]"). torch is installed first from its CPU
-# build so that stable-baselines3's dependency on torch never pulls a multi-GB CUDA build.
+# Each creates .venv itself: `make test` with every extra (".[dev]"), `make demo` with the training
+# extra (".[rl]"). torch is installed first from its CPU build so that stable-baselines3's
+# dependency on torch never pulls a multi-GB CUDA build.
 # --no-compile: pip does not byte-compile every installed file (torch's install 52 s -> 15 s); Python
 # compiles the modules it imports on first use.
 # `make check-install`: `pip install .` (the core, no extra) into an empty venv and check it.
@@ -8,20 +9,33 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 TORCH   ?= torch==2.13.0
+BASE    := $(VENV)/.torch
+RL      := $(VENV)/.installed-rl
 STAMP   := $(VENV)/.installed
 
 .PHONY: demo test test-extended venv check-install clean
 
-$(STAMP): pyproject.toml
+$(BASE):
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --no-compile "$(TORCH)"
+	touch $(BASE)
+
+# The demo needs only the training extra (`.[rl]`: SB3, torch, gymnasium, tensorboard, plots, GIFs),
+# not the test suite's references (Pinocchio, MuJoCo, MJX, SBX, example-robot-data's 414 MB, sympy):
+# 2026-12-17, a fresh venv with `.[rl]` took 73 s against ~2 min for `.[dev]`. The full install
+# satisfies the demo too, so `make test` then `make demo` installs once.
+$(RL): pyproject.toml $(BASE)
+	$(BIN)/pip install -q --no-compile -e ".[rl]"
+	touch $(RL)
+
+$(STAMP): pyproject.toml $(BASE)
 	$(BIN)/pip install -q --no-compile -e ".[dev]"
-	touch $(STAMP)
+	touch $(STAMP) $(RL)
 
 venv: $(STAMP)
 
 # The main job: SAC+HER on the seed arm (rrpr) with configs/quick.yaml; each run gets its own folder.
-demo: $(STAMP)
+demo: $(RL)
 	$(BIN)/python -m jaxarm.train configs/quick.yaml run_dir=runs/quick-$(shell date +%Y%m%d-%H%M%S)
 
 test: $(STAMP)

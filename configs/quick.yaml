@@ -21,7 +21,9 @@ algo_kwargs:
   tau: 0.05
   train_freq: 1
   gradient_steps: 2
-  policy_kwargs: {net_arch: [128, 128]}
+  # torch's fused Adam (all of a network's tensors updated in one call; CPU since torch 2.4): same SAC, 14 % less wall
+  # time (2026-12-17, seed 0: 429 -> 370 s of training, 96.0 -> 96.5 %; docs/envs.md)
+  policy_kwargs: {net_arch: [128, 128], optimizer_kwargs: {fused: true}}
 eval_freq: 20000
 checkpoint_freq: 20000
 gif_episodes: 2

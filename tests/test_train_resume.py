@@ -36,13 +36,14 @@ algo_kwargs: {n_steps: 20, batch_size: 160, n_epochs: 2, policy_kwargs: {net_arc
 eval_freq: 3200
 checkpoint_freq: 3000
 """,
+    # fused Adam as in configs/quick.yaml (the demo): its optimizer state is saved and resumed too.
     "sb3_sac": """
 env_id: jaxarm/Reach-v0
 env_kwargs: {robot: planar2, action_mode: pd, horizon: 20, success_threshold: 0.2}
 algo: SAC
 n_envs: 8
 total_timesteps: 1600
-algo_kwargs: {learning_starts: 200, batch_size: 32, policy_kwargs: {net_arch: [16]}}
+algo_kwargs: {learning_starts: 200, batch_size: 32, policy_kwargs: {net_arch: [16], optimizer_kwargs: {fused: true}}}
 eval_freq: 800
 checkpoint_freq: 1000
 """,

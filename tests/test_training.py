@@ -66,6 +66,23 @@ def test_shipped_configs_load(name):
     assert config["env_kwargs"]["robot"] in jaxarm.list_robots()
 
 
+@pytest.mark.slow
+def test_demo_config_reaches_95_percent(tmp_path):
+    """configs/quick.yaml, what `make demo` trains (SB3 SAC + HER, rrpr, PD mode, 80 000 env steps):
+    >= 95 % on the 200 held-out targets, the README's figure. ~6-7 min on 2 cores; float32, as the
+    CLI runs it."""
+    import jax
+
+    from jaxarm.train.run import train
+
+    config = load_config(_CONFIGS / "quick.yaml", [f"run_dir={tmp_path / 'run'}", "gif_episodes=0",
+                                                   "progress_bar=false"])
+    with jax.enable_x64(False):
+        run = train(config, verbose=False)
+    result = json.loads((run / "eval.json").read_text())
+    assert result["success_rate"] >= 0.95, result["success_rate"]
+
+
 def test_short_training_beats_random_and_resumes(tmp_path):
     from jaxarm.train.cli import eval_main
     from jaxarm.train.run import RunExistsError, train
