@@ -124,3 +124,35 @@ def test_ppo_shuffle_is_a_permutation_that_mixes():
         assert np.array_equal(np.sort(p), np.arange(n))
         assert np.sum(p == np.arange(n)) < 10
     assert not np.array_equal(perms[0], perms[1])
+
+
+def test_evaluate_ends_each_episode_where_the_simulator_diverged():
+    """A diverged arm ends its episode early and the env auto-resets; ``evaluate`` keeps that
+    episode's last info (the distance of its last finite state), not the info of the fresh episode
+    that runs until the horizon (it used to assert that every final info was truncated or diverged,
+    which a 7-DOF policy broke). 1 Hz control with one sub-step makes the joint-limit spring
+    unstable (amplification ~1e4 per step), so every arm diverges within the horizon."""
+    import warnings
+
+    import numpy as np
+
+    from jaxarm.envs.sb3 import JaxVecEnv
+    from jaxarm.train.evaluate import HELD_OUT_SEED
+
+    kw = {"robot": "planar2", "action_mode": "pd", "horizon": 10, "control_hz": 1.0, "substeps": 1}
+    actions = np.full((16, 2), 0.9)
+    with jax.enable_x64(False), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # StiffLimitWarning: the instability this test wants
+        res = evaluate(lambda obs, batch: actions, "jaxarm/Reach-v0", kw, n_targets=16)
+        env = JaxVecEnv(16, "jaxarm/Reach-v0", **kw)
+        env.seed(HELD_OUT_SEED)
+        env.reset()
+        first_end, at_horizon = [None] * 16, None
+        for _ in range(10):
+            _, _, dones, infos = env.step(actions)
+            for i in np.flatnonzero(dones):
+                first_end[i] = first_end[i] or infos[i]
+            at_horizon = infos
+    assert res["diverged"] == 16 and all(info["diverged"] for info in first_end)
+    assert res["distances"] == [info["distance"] for info in first_end]
+    assert not any(info["diverged"] for info in at_horizon)  # the fresh episodes the old code read

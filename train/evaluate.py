@@ -51,11 +51,18 @@ def evaluate(policy, env_id: str, env_kwargs: dict, n_targets: int = N_TARGETS, 
     env.seed(seed)
     obs = env.reset()
     horizon = env.batch.params.horizon
-    final = None
+    # Each episode's last info: at the horizon, or where the simulator diverged (the env then ends
+    # the episode and auto-resets; the info holds the distance of the last finite state, the one
+    # the in-jit evaluation of the jitted trainers keeps: train/_jax.py HeldOut).
+    final = [None] * n_targets
     for _ in range(horizon):
         obs, _, dones, infos = env.step(np.asarray(policy(obs, env.batch)))
-        final = infos
-    assert all(i["TimeLimit.truncated"] or i["diverged"] for i in final)
+        for i in np.flatnonzero(dones):
+            if final[i] is None:
+                final[i] = infos[i]
+    unfinished = [i for i, info in enumerate(final) if info is None]
+    if unfinished:
+        raise RuntimeError(f"evaluate: episodes {unfinished[:5]} did not end within the horizon ({horizon} steps)")
     distances = np.array([i["distance"] for i in final])
     out = summary(distances, float(env.batch.params.success_threshold))
     out.update(seed=int(seed), distances=distances.tolist(),
