@@ -184,7 +184,7 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
         limit_frequency: joint-limit spring frequency passed to ``jaxarm.sim.step``; the
             defaults (4 sub-steps of 5 ms, 100 rad/s) keep the explicit limit spring-damper
             stable (``w h = 0.5``, ``2 zeta w h = 1``) while a static 10 N load sinks only
-            ~1 mm into a limit of a 1 kg joint (``F / (D_jj w^2)``).
+            ~1 mm into a limit of a joint of 1 kg effective inertia (``F / (m_j w^2)``, ``jaxarm.sim``).
         dynamics: ``"fast"`` (the scalar row form, with the nominal robot's structure folded:
             ``jaxarm.RobotStructure``; randomised masses, inertias and friction keep its zeros) or
             ``"reference"`` (``jaxarm.dynamics``: Christoffel-free energy route, ``cho_solve``). Both are

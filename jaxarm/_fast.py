@@ -375,10 +375,10 @@ def dynamics_rows(robot, qs, vs, formulation=None):
     return D, _bias_by_lagrangian_ad(model, qs, vs)
 
 
-def cholesky_solve(D, rhs):
-    """Solve ``D x = rhs`` for an n x n nested tuple D (SPD) by an unrolled Cholesky ``L L^T``
-    (entries that are Python zeros are skipped)."""
-    n = len(rhs)
+def cholesky_factor(D):
+    """The lower factor ``L`` (``D = L L^T``) of an n x n nested tuple D (SPD) by an unrolled
+    Cholesky, as a nested list (entries that are Python zeros are skipped)."""
+    n = len(D)
     L = [[None] * n for _ in range(n)]
     for j in range(n):
         diag = _add(D[j][j], *[_neg(_mul(L[j][k], L[j][k])) for k in range(j)])
@@ -386,6 +386,12 @@ def cholesky_solve(D, rhs):
         inv = 1.0 / L[j][j]
         for i in range(j + 1, n):
             L[i][j] = _mul(_add(D[i][j], *[_neg(_mul(L[i][k], L[j][k])) for k in range(j)]), inv)
+    return L
+
+
+def cholesky_solve_factored(L, rhs):
+    """Solve ``L L^T x = rhs`` by forward and back substitution (``L`` from ``cholesky_factor``)."""
+    n = len(rhs)
     y = [None] * n
     for i in range(n):
         y[i] = _add(rhs[i], *[_neg(_mul(L[i][k], y[k])) for k in range(i)]) / L[i][i]
@@ -393,6 +399,24 @@ def cholesky_solve(D, rhs):
     for i in reversed(range(n)):
         x[i] = _add(y[i], *[_neg(_mul(L[k][i], x[k])) for k in range(i + 1, n)]) / L[i][i]
     return tuple(x)
+
+
+def cholesky_solve(D, rhs):
+    """Solve ``D x = rhs`` for an n x n nested tuple D (SPD) by an unrolled Cholesky ``L L^T``."""
+    return cholesky_solve_factored(cholesky_factor(D), rhs)
+
+
+def inverse_diagonal(L, joints):
+    """``(D^-1)_jj`` for each ``j`` in ``joints`` from the Cholesky factor of D: the squared norm of
+    column ``j`` of ``L^-1`` (lower triangular, built by forward substitution from row ``j`` down)."""
+    n = len(L)
+    out = {}
+    for j in joints:
+        column = {j: 1.0 / L[j][j]}
+        for i in range(j + 1, n):
+            column[i] = _neg(_sum([_mul(L[i][k], column[k]) for k in range(j, i)])) / L[i][i]
+        out[j] = _sum([_mul(c, c) for c in column.values()])
+    return out
 
 
 def _scalars(x):

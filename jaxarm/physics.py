@@ -18,7 +18,7 @@ import math
 import jax
 import jax.numpy as jnp
 
-__all__ = ["saturate", "limit_torque", "friction", "all_finite", "guard_divergence"]
+__all__ = ["saturate", "is_unlimited", "limit_torque", "friction", "all_finite", "guard_divergence"]
 
 
 def _is_number(x) -> bool:
@@ -39,20 +39,28 @@ def saturate(tau, effort_limit):
     return jnp.clip(tau, -effort_limit, effort_limit)
 
 
-def limit_torque(q, qd, q_lower, q_upper, inertia_diag, frequency, damping_ratio):
+def is_unlimited(limit, side) -> bool:
+    """True where ``limit`` is the Python number ``side * inf`` (a folded structure's absent limit)."""
+    return _is(limit, side * math.inf)
+
+
+def limit_torque(q, qd, q_lower, q_upper, effective_inertia, frequency, damping_ratio):
     """One-sided spring-damper acting only while a joint is past a limit [N m | N].
 
-    ``tau_lim = -D_jj (w^2 e + 2 zeta w qd)`` where ``e`` is the penetration beyond the limit
+    ``tau_lim = -m_j (w^2 e + 2 zeta w qd)`` where ``e`` is the penetration beyond the limit
     (positive past the upper, negative past the lower limit), ``w = frequency`` [rad/s] and
-    ``zeta = damping_ratio``: scaled by the joint's own inertia ``D_jj`` so one setting suits
-    every joint (static penetration under a load ``F`` is ``F / (D_jj w^2)``).
+    ``zeta = damping_ratio``, scaled by the joint's effective inertia ``m_j = 1 / (D^-1)_jj``
+    (what joint j's torque meets while the other joints are free), so that a joint alone in
+    contact responds as ``e'' = -w^2 e - 2 zeta w e'`` on every arm. Static penetration under a
+    load ``F`` is ``F / (m_j w^2)``.
 
     Args:
         q, qd: joint positions / velocities; (n,) arrays or scalars.
         q_lower, q_upper: limits [rad | m], like ``q`` (may be +-inf).
-        inertia_diag: ``D_jj(q)``, like ``q``.
+        effective_inertia: ``1 / (D(q)^-1)_jj``, like ``q`` (unused, may be None, for a joint
+            whose limits are both the Python numbers -inf / inf).
     """
-    no_lower, no_upper = _is(q_lower, -math.inf), _is(q_upper, math.inf)
+    no_lower, no_upper = is_unlimited(q_lower, -1), is_unlimited(q_upper, 1)
     if no_lower and no_upper:
         return 0.0
     false = jnp.zeros_like(q, dtype=bool)
@@ -61,7 +69,7 @@ def limit_torque(q, qd, q_lower, q_upper, inertia_diag, frequency, damping_ratio
     past_upper = 0.0 if no_upper else q - q_upper
     past_lower = 0.0 if no_lower else q - q_lower
     penetration = jnp.where(above, past_upper, jnp.where(below, past_lower, 0.0))
-    contact = inertia_diag * (frequency**2 * penetration + 2.0 * damping_ratio * frequency * qd)
+    contact = effective_inertia * (frequency**2 * penetration + 2.0 * damping_ratio * frequency * qd)
     return -jnp.where(above | below, contact, 0.0)
 
 

@@ -11,12 +11,15 @@ Physics per step (zero-order hold of ``tau`` over ``dt``, split into ``substeps`
   (actuator saturation is part of the model; NaN commands are *not* hidden: they
   make the state non-finite and the arm is flagged).
 * **Joint limits** -- a one-sided spring-damper acting only while a joint is past a
-  limit, scaled by the joint's own inertia so that one setting suits every joint:
-  ``tau_lim_j = -D_jj(q) (w^2 e_j + 2 zeta w de_j)``, where ``e_j`` is the
-  penetration beyond the limit (signed into the limit), ``w = limit_frequency``
-  [rad/s] and ``zeta = limit_damping_ratio``. The penetration under a static load
-  ``F`` is ``F / (D_jj w^2)`` (0.2 mm for the ``rrpr`` rod under gravity at the
-  default ``w = 300``). Explicit integrators need ``w h`` small (``h = dt / substeps``):
+  limit, scaled by the joint's effective inertia so that one setting suits every joint:
+  ``tau_lim_j = -m_j(q) (w^2 e_j + 2 zeta w de_j)`` with ``m_j = 1 / (D(q)^-1)_jj``, the
+  inertia joint j's torque meets while every other joint is free to move, so a joint alone
+  in contact oscillates at exactly ``w``. ``e_j`` is the penetration beyond the limit
+  (signed into the limit), ``w = limit_frequency`` [rad/s] and ``zeta =
+  limit_damping_ratio``. (Scaling by ``D_jj``, which is ``>= m_j``, made the contact up to
+  ``sqrt(D_jj (D^-1)_jj)`` times stiffer than ``w``: up to 5.8x on the Panda, whose arm then
+  diverged at the default step.) The penetration under a static load ``F`` is
+  ``F / (m_j w^2)``. Explicit integrators need ``w h`` small (``h = dt / substeps``):
   semi-implicit Euler is stable on the contact for ``w h < 0.83``, RK4 for ``w h < 2.79``
   (``zeta = 1``); ``step`` and the simulator emit a ``StiffLimitWarning`` on the host when
   the step is beyond that (e.g. ``w = 300`` with Euler at ``h = 5 ms``).
@@ -135,12 +138,14 @@ def _structure_for(robot, structure, caller, robot_axis=None):
 
 def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ratio):
     D = mass_matrix(robot, q)
+    factor = jsl.cho_factor(D, lower=True)
+    effective_inertia = 1.0 / jnp.diagonal(jsl.cho_solve(factor, jnp.eye(robot.dof, dtype=D.dtype)))
     rhs = (physics.saturate(tau, robot.effort_limit)
-           + physics.limit_torque(q, qd, robot.q_lower, robot.q_upper, jnp.diagonal(D), limit_frequency,
+           + physics.limit_torque(q, qd, robot.q_lower, robot.q_upper, effective_inertia, limit_frequency,
                                   limit_damping_ratio)
            - bias_force(robot, q, qd)
            - physics.friction(qd, robot.viscous, robot.coulomb, robot.coulomb_velocity))
-    return jsl.cho_solve(jsl.cho_factor(D, lower=True), rhs)
+    return jsl.cho_solve(factor, rhs)
 
 
 # ---- the row form: one arm as n-tuples of 0-d arrays (vmapped, each a (B,) row) ------------------
@@ -156,15 +161,21 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
 def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation):
     model = structure.view(robot)
     D, bias = _fast.dynamics_rows(model, qs, vs, formulation)
+    L = _fast.cholesky_factor(D)
+    # (D^-1)_jj only for joints that can touch a limit (a folded structure passes +-inf as numbers)
+    limited = [j for j in range(model.dof)
+               if not (physics.is_unlimited(model.q_lower[j], -1) and physics.is_unlimited(model.q_upper[j], 1))]
+    inverse_diagonal = _fast.inverse_diagonal(L, limited)
     rhs = []
     for j in range(model.dof):
         q, v = qs[j], vs[j]
         tau = physics.saturate(taus[j], model.effort_limit[j])
-        contact = physics.limit_torque(q, v, model.q_lower[j], model.q_upper[j], D[j][j], limit_frequency,
+        effective_inertia = 1.0 / inverse_diagonal[j] if j in inverse_diagonal else None
+        contact = physics.limit_torque(q, v, model.q_lower[j], model.q_upper[j], effective_inertia, limit_frequency,
                                        limit_damping_ratio)
         friction = physics.friction(v, model.viscous[j], model.coulomb[j], model.coulomb_velocity)
         rhs.append(tau + contact - bias[j] - friction)
-    return _fast.cholesky_solve(D, tuple(rhs))
+    return _fast.cholesky_solve_factored(L, tuple(rhs))
 
 
 @_accel_rows.defjvp

@@ -19,7 +19,7 @@ from jaxarm import controllers, sim
 from jaxarm.dynamics import kinetic_energy, potential_energy
 
 # Penetration allowed beyond a joint limit by the spring-damper contact model [m]:
-# the static estimate F / (D_jj w^2) is < 0.5 mm for the loads used here.
+# the static estimate F / (m_j w^2), m_j = 1 / (D^-1)_jj, is < 0.5 mm for the loads used here.
 LIMIT_PENETRATION_TOL = 2e-3
 GRAD_RTOL = 1e-5
 
@@ -340,6 +340,33 @@ def test_pd_gravity_reaches_setpoint(rrpr):
     plain, _ = jax.jit(lambda s: sim.rollout_closed_loop(
         rrpr, s, controllers.pd, controllers.reference_at(target), params, 1e-3, steps=4000))(state)
     assert float(jnp.max(jnp.abs(plain.q - target))) > 1e-2, "without g(q) PD has a steady-state error"
+
+
+@pytest.mark.parametrize("dynamics", ["reference", "fast"])
+def test_a_joint_alone_in_contact_oscillates_at_the_limit_frequency(dynamics):
+    """The contact's share of joint j's acceleration is exactly the designed oscillator,
+    ``-w^2 e - 2 zeta w qd_j``, whatever the other joints' coupling (``m_j = 1 / (D^-1)_jj``; the
+    old ``D_jj`` scaling gave up to 5.8x the stiffness on the Panda, whose arm then diverged), and
+    nothing in the other joints' own equations beyond the coupling of that one torque. Truth: the
+    contact law's definition, against the same arm with the limit removed."""
+    name = "panda"  # 7 DOF, strongly coupled: D_jj (D^-1)_jj up to 34
+    robot = jaxarm.load_robot(name)
+    w, zeta, e, v = 100.0, 1.0, 0.01, -0.3
+    rng = np.random.default_rng(3)
+    accel = jax.jit(lambda r, q, qd: sim.acceleration(r, q, qd, jnp.zeros(robot.dof), limit_frequency=w,
+                                                      limit_damping_ratio=zeta, dynamics=dynamics))
+    for j in range(robot.dof):
+        q = jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=10 + j)[0])
+        q = q.at[j].set(robot.q_upper[j] + e)
+        qd = jnp.asarray(rng.normal(size=robot.dof) * 0.1).at[j].set(v)
+        free = robot.replace(q_upper=robot.q_upper.at[j].set(jnp.inf))
+        others_inside = all(robot.q_lower[k] < q[k] < robot.q_upper[k] for k in range(robot.dof) if k != j)
+        assert others_inside, (name, j)
+        extra = np.asarray(accel(robot, q, qd) - accel(free, q, qd))
+        np.testing.assert_allclose(extra[j], -(w**2 * e + 2 * zeta * w * v), rtol=1e-9)
+        D = np.asarray(jaxarm.mass_matrix(robot, q))
+        torque = extra[j] / np.linalg.inv(D)[j, j]  # the one contact torque, recovered from joint j
+        np.testing.assert_allclose(extra, np.linalg.solve(D, np.eye(robot.dof)[j] * torque), rtol=1e-8, atol=1e-9)
 
 
 def test_stiff_limit_warning_at_the_stability_boundary(rrpr):
