@@ -18,7 +18,7 @@ import math
 import jax
 import jax.numpy as jnp
 
-__all__ = ["saturate", "is_unlimited", "limit_torque", "friction", "all_finite", "guard_divergence"]
+__all__ = ["saturate", "may_touch_limit", "limit_torque", "friction", "all_finite", "guard_divergence"]
 
 
 def _is_number(x) -> bool:
@@ -39,9 +39,10 @@ def saturate(tau, effort_limit):
     return jnp.clip(tau, -effort_limit, effort_limit)
 
 
-def is_unlimited(limit, side) -> bool:
-    """True where ``limit`` is the Python number ``side * inf`` (a folded structure's absent limit)."""
-    return _is(limit, side * math.inf)
+def may_touch_limit(q_lower, q_upper) -> bool:
+    """False only for a joint whose limits are both the Python numbers -inf / inf (a folded
+    structure's joint without limits): ``limit_torque`` is then 0 and needs no inertia."""
+    return not (_is(q_lower, -math.inf) and _is(q_upper, math.inf))
 
 
 def limit_torque(q, qd, q_lower, q_upper, effective_inertia, frequency, damping_ratio):
@@ -60,9 +61,9 @@ def limit_torque(q, qd, q_lower, q_upper, effective_inertia, frequency, damping_
         effective_inertia: ``1 / (D(q)^-1)_jj``, like ``q`` (unused, may be None, for a joint
             whose limits are both the Python numbers -inf / inf).
     """
-    no_lower, no_upper = is_unlimited(q_lower, -1), is_unlimited(q_upper, 1)
-    if no_lower and no_upper:
+    if not may_touch_limit(q_lower, q_upper):
         return 0.0
+    no_lower, no_upper = _is(q_lower, -math.inf), _is(q_upper, math.inf)
     false = jnp.zeros_like(q, dtype=bool)
     above = false if no_upper else q > q_upper
     below = false if no_lower else q < q_lower

@@ -139,7 +139,9 @@ def _structure_for(robot, structure, caller, robot_axis=None):
 def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ratio):
     D = mass_matrix(robot, q)
     factor = jsl.cho_factor(D, lower=True)
-    effective_inertia = 1.0 / jnp.diagonal(jsl.cho_solve(factor, jnp.eye(robot.dof, dtype=D.dtype)))
+    # (D^-1)_jj as the squared column norms of L^-1 (one triangular solve), as _fast.inverse_diagonal
+    inverse_of_factor = jsl.solve_triangular(factor[0], jnp.eye(robot.dof, dtype=D.dtype), lower=True)
+    effective_inertia = 1.0 / jnp.sum(inverse_of_factor**2, axis=0)
     rhs = (physics.saturate(tau, robot.effort_limit)
            + physics.limit_torque(q, qd, robot.q_lower, robot.q_upper, effective_inertia, limit_frequency,
                                   limit_damping_ratio)
@@ -163,8 +165,7 @@ def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_r
     D, bias = _fast.dynamics_rows(model, qs, vs, formulation)
     L = _fast.cholesky_factor(D)
     # (D^-1)_jj only for joints that can touch a limit (a folded structure passes +-inf as numbers)
-    limited = [j for j in range(model.dof)
-               if not (physics.is_unlimited(model.q_lower[j], -1) and physics.is_unlimited(model.q_upper[j], 1))]
+    limited = [j for j in range(model.dof) if physics.may_touch_limit(model.q_lower[j], model.q_upper[j])]
     inverse_diagonal = _fast.inverse_diagonal(L, limited)
     rhs = []
     for j in range(model.dof):
