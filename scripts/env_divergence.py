@@ -5,6 +5,12 @@
 Per action mode and kind of action (uniform in [-1, 1]; a random sign per joint and step;
 one random sign per joint held for the episode): episodes of ``horizon`` control steps from the
 env's own reset, and how many ended by divergence. Float32, the users' dtype.
+
+Then two facts behind them: the coupling ``D_jj (D^-1)_jj`` over 2 000 random configurations
+(the factor by which scaling a joint's limit spring by ``D_jj`` instead of its effective inertia
+``1 / (D^-1)_jj`` overstates its stiffness), and how many of 128 arms diverge under 1 s of
+uniform random torques (held 20 ms each, at the effort limits' scale) with the joint limits
+removed, at a 5 ms and a 1 ms step (``jaxarm.Simulator``, semi-implicit Euler).
 """
 
 from __future__ import annotations
@@ -43,10 +49,43 @@ def divergence_counts(robot: str, action_mode: str, n_envs: int, horizon: int, s
     return out
 
 
+def coupling(robot: str, n: int = 2000) -> tuple:
+    """(median, max) per joint of ``D_jj (D^-1)_jj`` over ``n`` configurations of the joint ranges."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxarm
+
+    model = jaxarm.load_robot(robot)
+    qs = jnp.asarray(jaxarm.sample_configurations(model, n, seed=0), model.mass.dtype)
+    D = np.asarray(jax.vmap(lambda q: jaxarm.mass_matrix(model, q))(qs), np.float64)
+    ratio = np.einsum("bii->bi", D) * np.einsum("bii->bi", np.linalg.inv(D))
+    return np.median(ratio, axis=0), ratio.max(axis=0)
+
+
+def diverged_without_limits(robot: str, dt: float, n_arms: int = 128, seconds: float = 1.0) -> int:
+    """Arms of ``n_arms`` that diverge under random torques with the joint limits removed."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxarm
+
+    model = jaxarm.load_robot(robot)
+    free = model.replace(q_lower=jnp.full_like(model.q_lower, -jnp.inf), q_upper=jnp.full_like(model.q_upper, jnp.inf))
+    rng = np.random.default_rng(0)
+    held = int(round(0.02 / dt))
+    u = rng.uniform(-1.0, 1.0, (int(round(seconds / 0.02)), n_arms, model.dof)) * np.asarray(model.effort_limit)
+    taus = jnp.asarray(np.repeat(u, held, axis=0), model.mass.dtype)
+    q0 = jnp.asarray(jaxarm.sample_configurations(model, n_arms, seed=1), model.mass.dtype)
+    states = jax.vmap(lambda q: jaxarm.init_state(free, q))(q0)
+    final, _ = jaxarm.Simulator(free, dt=dt).rollout(free, states, taus, keep_trajectory=False)
+    return int(np.sum(np.asarray(final.diverged)))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robot", default="panda")
-    parser.add_argument("--modes", nargs="+", default=["pd", "torque"])
+    parser.add_argument("--modes", nargs="*", default=["pd", "torque"])
     parser.add_argument("--envs", type=int, default=256)
     parser.add_argument("--horizon", type=int, default=50)
     args = parser.parse_args(argv)
@@ -56,6 +95,12 @@ def main(argv=None) -> int:
     for mode in args.modes:
         counts = divergence_counts(args.robot, mode, args.envs, args.horizon)
         print(f"| {mode} | " + " | ".join(str(counts[k]) for k in ("uniform", "random sign", "held sign")) + " |", flush=True)
+    median, largest = coupling(args.robot)
+    print(f"\nD_jj (D^-1)_jj over 2000 configurations, per joint: median {np.round(median, 1).tolist()}, "
+          f"max {np.round(largest, 1).tolist()}")
+    for dt in (5e-3, 1e-3):
+        print(f"random torques for 1 s, no joint limits, dt {dt * 1e3:g} ms: "
+              f"{diverged_without_limits(args.robot, dt)} of 128 arms diverged", flush=True)
     return 0
 
 
