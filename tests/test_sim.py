@@ -348,23 +348,24 @@ def test_a_joint_alone_in_contact_oscillates_at_the_limit_frequency(dynamics):
     ``-w^2 e - 2 zeta w qd_j``, whatever the other joints' coupling (``m_j = 1 / (D^-1)_jj``; the
     old ``D_jj`` scaling gave up to 5.8x the stiffness on the Panda, whose arm then diverged), and
     nothing in the other joints' own equations beyond the coupling of that one torque. Truth: the
-    contact law's definition, against the same arm with the limit removed."""
+    contact law's definition, against the same arm with its limits removed (the other joints are
+    inside theirs, so joint j's is the only contact)."""
     name = "panda"  # 7 DOF, strongly coupled: D_jj (D^-1)_jj up to 34
     robot = jaxarm.load_robot(name)
+    free = robot.replace(q_lower=jnp.full_like(robot.q_lower, -jnp.inf), q_upper=jnp.full_like(robot.q_upper, jnp.inf))
     w, zeta, e, v = 100.0, 1.0, 0.01, -0.3
     rng = np.random.default_rng(3)
     accel = jax.jit(lambda r, q, qd: sim.acceleration(r, q, qd, jnp.zeros(robot.dof), limit_frequency=w,
                                                       limit_damping_ratio=zeta, dynamics=dynamics))
+    mass_matrix = jax.jit(jaxarm.mass_matrix)
     for j in range(robot.dof):
         q = jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=10 + j)[0])
         q = q.at[j].set(robot.q_upper[j] + e)
         qd = jnp.asarray(rng.normal(size=robot.dof) * 0.1).at[j].set(v)
-        free = robot.replace(q_upper=robot.q_upper.at[j].set(jnp.inf))
         others_inside = all(robot.q_lower[k] < q[k] < robot.q_upper[k] for k in range(robot.dof) if k != j)
         assert others_inside, (name, j)
-        extra = np.asarray(accel(robot, q, qd) - accel(free, q, qd))
+        extra, D = np.asarray(accel(robot, q, qd) - accel(free, q, qd)), np.asarray(mass_matrix(robot, q))
         np.testing.assert_allclose(extra[j], -(w**2 * e + 2 * zeta * w * v), rtol=1e-9)
-        D = np.asarray(jaxarm.mass_matrix(robot, q))
         torque = extra[j] / np.linalg.inv(D)[j, j]  # the one contact torque, recovered from joint j
         np.testing.assert_allclose(extra, np.linalg.solve(D, np.eye(robot.dof)[j] * torque), rtol=1e-8, atol=1e-9)
 

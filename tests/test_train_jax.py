@@ -40,7 +40,10 @@ def _config(tmp_path, algo, *overrides):
     return load_config(path, [f"run_dir={tmp_path / 'run'}", *overrides])
 
 
-@pytest.mark.parametrize("algo", sorted(ALGOS))
+# jax.APG's update back-propagates through 20 simulator steps: ~15 s to trace and ~15 s to compile on
+# planar2 (README, "Tests"), the longest smoke test; -m extended (CI runs it). jax.PPO by default.
+@pytest.mark.parametrize("algo", [pytest.param(a, marks=pytest.mark.extended) if a == "jax.APG" else a
+                                  for a in sorted(ALGOS)])
 def test_jitted_trainer_learns_and_writes_its_run_folder(tmp_path, algo):
     from jaxarm.train.run import load_policy, train
 

@@ -67,7 +67,10 @@ def _config(tmp_path, text):
     return load_config(path, [f"run_dir={tmp_path / 'run'}"])
 
 
-@pytest.mark.parametrize("name", sorted(CONFIGS))
+# jax.PPO's resume compiles its trainer for a second config (~14 s): -m extended (CI runs it); the
+# SB3 cases run by default.
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.extended) if n == "jax_ppo" else n
+                                  for n in sorted(CONFIGS)])
 def test_resume_after_kill_stops_at_total_timesteps(tmp_path, monkeypatch, name):
     config = _config(tmp_path, CONFIGS[name])
     original = RunFolder.write_progress

@@ -32,6 +32,7 @@ progress_bar: false
 """
 
 
+@pytest.mark.extended  # ~25 s; the SB3 SAC smoke test (test_training.py) runs by default, this in CI
 def test_sbx_sac_learns_on_jaxvecenv(tmp_path):
     from jaxarm.train.run import load_policy, train
 
