@@ -20,6 +20,10 @@ Pinocchio's ``crba`` and MuJoCo's ``mj_fullM``. Friction is not conservative and
 enters only ``inverse_dynamics``/``forward_dynamics``: viscous ``b qd`` plus
 Coulomb ``f_c tanh(qd / v_c)`` -- a smooth sign so gradients exist; ``v_c`` is
 ``robot.coulomb_velocity``.
+
+The public functions are jitted (as jaxsim's API functions are): called from Python outside any jit
+each is one compiled program, reused for new parameter values and states (op by op, an eager
+``mass_matrix`` took ~170 ms a call; ``bench/eager_calls.py``); inside a caller's jit they inline.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ __all__ = [
 ]
 
 
+@jax.jit
 def kinetic_energy(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """Kinetic energy T [J].
 
@@ -66,6 +71,7 @@ def kinetic_energy(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     return translational + rotational + rotor
 
 
+@jax.jit
 def potential_energy(robot: Robot, q: jax.Array) -> jax.Array:
     """Gravitational potential energy V = -sum_i m_i g . p_ci [J] (zero at the base origin)."""
     check_joint_vectors("potential_energy", robot, q=q)
@@ -73,12 +79,14 @@ def potential_energy(robot: Robot, q: jax.Array) -> jax.Array:
     return -jnp.sum(robot.mass * (coms @ robot.gravity))
 
 
+@jax.jit
 def lagrangian(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """L = T - V [J]."""
     check_joint_vectors("lagrangian", robot, q=q, qd=qd)
     return kinetic_energy(robot, q, qd) - potential_energy(robot, q)
 
 
+@jax.jit
 def mass_matrix(robot: Robot, q: jax.Array) -> jax.Array:
     """(n, n) joint-space inertia matrix D(q) = d^2 T / d qd^2 (armature included)."""
     check_joint_vectors("mass_matrix", robot, q=q)
@@ -87,6 +95,7 @@ def mass_matrix(robot: Robot, q: jax.Array) -> jax.Array:
     return jax.jacfwd(momentum, argnums=2)(robot, q, zero_velocity)
 
 
+@jax.jit
 def christoffel_symbols(robot: Robot, q: jax.Array) -> jax.Array:
     """(n, n, n) Christoffel symbols of the first kind, indexed ``[i, j, k]`` = c_ijk.
 
@@ -100,6 +109,7 @@ def christoffel_symbols(robot: Robot, q: jax.Array) -> jax.Array:
     return 0.5 * (term_i + term_j - term_k)
 
 
+@jax.jit
 def coriolis_matrix(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """(n, n) Coriolis/centrifugal matrix, ``C[k, j] = sum_i c_ijk(q) qd_i``.
 
@@ -109,6 +119,7 @@ def coriolis_matrix(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     return jnp.einsum("ijk,i->kj", christoffel_symbols(robot, q), qd)
 
 
+@jax.jit
 def coriolis_force(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """(n,) ``C(q, qd) qd`` without forming C: ``D_dot qd - dT/dq``.
 
@@ -121,12 +132,14 @@ def coriolis_force(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     return d_dot_qd - jax.grad(kinetic_energy, argnums=1)(robot, q, qd)
 
 
+@jax.jit
 def gravity_vector(robot: Robot, q: jax.Array) -> jax.Array:
     """(n,) generalized gravity g(q) = dV/dq [N m | N]."""
     check_joint_vectors("gravity_vector", robot, q=q)
     return jax.grad(potential_energy, argnums=1)(robot, q)
 
 
+@jax.jit
 def friction_torque(robot: Robot, qd: jax.Array) -> jax.Array:
     """(n,) joint friction ``b qd + f_c tanh(qd / v_c)`` [N m | N] (opposes motion when subtracted);
     the one definition is ``jaxarm.physics.friction``."""
@@ -136,12 +149,14 @@ def friction_torque(robot: Robot, qd: jax.Array) -> jax.Array:
     return friction(qd, robot.viscous, robot.coulomb, robot.coulomb_velocity)
 
 
+@jax.jit
 def bias_force(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
     """(n,) ``C(q, qd) qd + g(q)`` (what MuJoCo calls ``qfrc_bias``)."""
     check_joint_vectors("bias_force", robot, q=q, qd=qd)
     return coriolis_force(robot, q, qd) + gravity_vector(robot, q)
 
 
+@jax.jit
 def inverse_dynamics(robot: Robot, q: jax.Array, qd: jax.Array, qdd: jax.Array) -> jax.Array:
     """(n,) joint torques/forces ``tau = D qdd + C qd + g + tau_friction`` [N m | N].
 
@@ -172,6 +187,7 @@ def require_nonsingular(robot: Robot) -> None:
         )
 
 
+@jax.jit
 def forward_dynamics(robot: Robot, q: jax.Array, qd: jax.Array, tau: jax.Array) -> jax.Array:
     """(n,) joint accelerations ``qdd = D^{-1} (tau - C qd - g - tau_friction)`` by Cholesky.
 

@@ -2,7 +2,8 @@
 
 Everything is expressed in the base frame 0, as in Spong, Hutchinson &
 Vidyasagar, *Robot Modeling and Control* (2006), ch. 3-4. Jacobians are obtained
-with ``jax.jacfwd`` of the kinematics, never typed in by hand.
+with ``jax.jacfwd`` of the kinematics, never typed in by hand. The public functions of a robot and
+``q`` are jitted (one compiled program per robot structure; they inline in a caller's jit).
 
 The joint model (one definition, ``joint_transform_rows``): joint ``i`` maps frame ``i-1``
 to frame ``i`` by ``A_i(q_i) = pre_i · M(axis_i, q_i + offset_i) · post_i``, where ``M`` is a
@@ -263,6 +264,7 @@ def _joint_group_matrices(robot: Robot, q: jax.Array) -> list:
     return matrices
 
 
+@jax.jit
 def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     """Frames of the arm in the base frame.
 
@@ -282,12 +284,14 @@ def forward_kinematics(robot: Robot, q: jax.Array) -> jax.Array:
     return jnp.stack(frames)
 
 
+@jax.jit
 def end_effector_pose(robot: Robot, q: jax.Array) -> jax.Array:
     """(4, 4) pose of the tool tip in the base frame: ``H_n^0 @ robot.tool`` (composed as rows)."""
     check_joint_vectors("end_effector_pose", robot, q=q)
     return _rows_to_matrix(_tip_rows(robot, q), robot.mass.dtype)
 
 
+@jax.jit
 def end_effector_position(robot: Robot, q: jax.Array) -> jax.Array:
     """(3,) tool-tip position in the base frame [m]."""
     check_joint_vectors("end_effector_position", robot, q=q)
@@ -323,6 +327,7 @@ def link_rotations_and_coms(robot: Robot, q: jax.Array):
     return rotations, coms
 
 
+@jax.jit
 def com_positions(robot: Robot, q: jax.Array) -> jax.Array:
     """(n, 3) link centres of mass in the base frame [m] (``o_ci`` of the seed)."""
     check_joint_vectors("com_positions", robot, q=q)
@@ -333,6 +338,7 @@ def _vee(skew):
     return jnp.stack([skew[..., 2, 1], skew[..., 0, 2], skew[..., 1, 0]], axis=-1)
 
 
+@jax.jit
 def geometric_jacobian(robot: Robot, q: jax.Array) -> jax.Array:
     """Geometric Jacobian of the tool tip, ``[v; omega] = J(q) qd``, in the base frame.
 

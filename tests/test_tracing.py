@@ -77,6 +77,42 @@ def test_only_a_change_of_structure_retraces():
     assert mass._cache_size() == 2
 
 
+PUBLIC_JITTED = ("kinetic_energy", "potential_energy", "lagrangian", "mass_matrix", "christoffel_symbols",
+                 "coriolis_matrix", "coriolis_force", "gravity_vector", "friction_torque", "bias_force",
+                 "inverse_dynamics", "forward_dynamics", "forward_kinematics", "end_effector_pose",
+                 "end_effector_position", "com_positions", "geometric_jacobian")
+
+
+def _call(name, robot, q):
+    qd = 0.3 * jnp.ones_like(q)
+    args = {"friction_torque": (robot, qd), "potential_energy": (robot, q), "gravity_vector": (robot, q),
+            "mass_matrix": (robot, q), "christoffel_symbols": (robot, q), "inverse_dynamics": (robot, q, qd, qd),
+            "forward_dynamics": (robot, q, qd, qd)}.get(name)
+    if args is None:
+        kinematic = name in ("forward_kinematics", "end_effector_pose", "end_effector_position", "com_positions",
+                             "geometric_jacobian")
+        args = (robot, q) if kinematic else (robot, q, qd)
+    return np.asarray(getattr(jaxarm, name)(*args))
+
+
+@pytest.mark.parametrize("name", PUBLIC_JITTED)
+def test_public_functions_called_eagerly_compile_once_per_structure(name, caplog):
+    """Called outside any jit (a notebook, a controls course), each public physics function runs as
+    one compiled program, as jaxsim's API functions do, not op by op (an eager panda mass_matrix took
+    167 ms a call op by op, 0.20 ms compiled: python bench/eager_calls.py): new parameter values and new
+    states reuse it."""
+    robot = jaxarm.load_robot("rrpr")
+    q = jnp.asarray(jaxarm.sample_configurations(robot, 2, seed=1))
+    getattr(jaxarm, name).clear_cache()  # an AttributeError if the function is not jitted
+    with jax.log_compiles(True), caplog.at_level(logging.DEBUG, logger="jax"):
+        first = _call(name, robot, q[0])
+        others = [_call(name, variant, q[1]) for variant in _variants(robot)[:2]]
+    compiles = [r.getMessage() for r in caplog.records if f"XLA compilation of jit({name})" in r.getMessage()]
+    assert len(compiles) == 1, compiles
+    if name != "friction_torque":  # friction reads qd and the friction fields only (unchanged here)
+        assert not np.allclose(others[0], first), "the new values did not reach the computation"
+
+
 # --- float32 vs float64 ---------------------------------------------------------------
 
 F32_EPS = float(np.finfo(np.float32).eps)  # 1.19e-7
