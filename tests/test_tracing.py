@@ -101,7 +101,7 @@ def test_public_functions_called_eagerly_compile_once_per_structure(name, caplog
     one compiled program, as jaxsim's API functions do, not op by op (an eager panda mass_matrix took
     167 ms a call op by op, 0.20 ms compiled: python bench/eager_calls.py): new parameter values and new
     states reuse it."""
-    robot = jaxarm.load_robot("rrpr")
+    robot = jaxarm.load_robot("planar2")  # the smallest programs: the property, not the arm, is under test
     q = jnp.asarray(jaxarm.sample_configurations(robot, 2, seed=1))
     getattr(jaxarm, name).clear_cache()  # an AttributeError if the function is not jitted
     with jax.log_compiles(True), caplog.at_level(logging.DEBUG, logger="jax"):
