@@ -49,8 +49,9 @@ os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_TEST_XLA_FLAGS}"
 # (--no-loadscope-reorder). The longest modules go first, so that neither worker is left running
 # one of them alone at the end (2026-12-17: test_float32's one subprocess took 2.3 min in the suite,
 # before it was cut to one program per model).
-_LONGEST_FIRST = ("test_float32.py", "test_train_jax.py", "test_sim.py", "test_sysid_recovery.py",
-                  "test_mujoco.py", "test_gradients.py", "test_urdf.py", "test_layering.py")
+_LONGEST_FIRST = ("test_float32.py", "test_sim.py", "test_layering.py", "test_sysid_recovery.py", "test_envs.py",
+                  "test_simulator.py", "test_deploy.py", "test_train_jax.py", "test_gradients.py",
+                  "test_training.py", "test_sharding.py", "test_sysid_cli.py")  # by module, 2026-12-18
 
 
 def pytest_collection_modifyitems(config, items):
