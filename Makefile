@@ -2,8 +2,8 @@
 # Each creates .venv itself: `make test` with every extra (".[dev]"), `make demo` with the training
 # extra (".[rl]"). torch is installed first from its CPU build so that stable-baselines3's
 # dependency on torch never pulls a multi-GB CUDA build.
-# --no-compile: pip does not byte-compile every installed file (torch's install 52 s -> 15 s); Python
-# compiles the modules it imports on first use.
+# --no-compile: pip does not byte-compile every installed file, one at a time (torch's install 52 s ->
+# 15 s); `make test` byte-compiles the venv on both cores instead (below).
 # `make check-install`: `pip install .` (the core, no extra) into an empty venv and check it.
 PY      ?= python3
 VENV    := .venv
@@ -28,8 +28,15 @@ $(RL): pyproject.toml $(BASE)
 	$(BIN)/pip install -q --no-compile -e ".[rl]"
 	touch $(RL)
 
+# The test suite starts ~20 Python processes (2 xdist workers, the subprocess tests), and this machine
+# sets PYTHONDONTWRITEBYTECODE=1: Python never caches the bytecode it compiles on import, so without a
+# compile step every process recompiled jax, torch, ... from source (`import jax` 3.1 s against 1.7 s;
+# `make test` in a fresh clone, 2026-12-18: 6 min 27 s without, 5 min 24 s with, user CPU 11:56 -> 9:53).
+# So the venv is byte-compiled once, on both cores (~35 s). Its exit status is ignored: a file that does
+# not compile (torch ships a Python 3.12-only test helper) would fail at import as it does without it.
 $(STAMP): pyproject.toml $(BASE)
 	$(BIN)/pip install -q --no-compile -e ".[dev]"
+	$(BIN)/python -m compileall -q -j 2 $$($(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])") > /dev/null || true
 	touch $(STAMP) $(RL)
 
 venv: $(STAMP)
