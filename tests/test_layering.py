@@ -81,6 +81,7 @@ def test_tooling_is_not_in_the_library():
     assert (ROOT / "scripts" / "sysid_studies.py").exists()
 
 
+@pytest.mark.extended  # tooling, not library: the scripts' own run (8 s, two subprocesses) in CI's extended tier
 def test_scripts_run_from_the_repository_root():
     studies = subprocess.run([sys.executable, "scripts/sysid_studies.py"], capture_output=True, text=True,
                              cwd=ROOT, timeout=120)
