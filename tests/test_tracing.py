@@ -6,6 +6,7 @@ jitted function of a robot compiles once per structure, whatever the masses (the
 test jaxsim keeps in ``tests/test_pytree.py``, with ``chex.assert_max_traces``).
 """
 
+import inspect
 import logging
 
 import chex
@@ -77,22 +78,17 @@ def test_only_a_change_of_structure_retraces():
     assert mass._cache_size() == 2
 
 
-PUBLIC_JITTED = ("kinetic_energy", "potential_energy", "lagrangian", "mass_matrix", "christoffel_symbols",
-                 "coriolis_matrix", "coriolis_force", "gravity_vector", "friction_torque", "bias_force",
-                 "inverse_dynamics", "forward_dynamics", "forward_kinematics", "end_effector_pose",
-                 "end_effector_position", "com_positions", "geometric_jacobian")
+# every public function of jaxarm.dynamics, and the kinematics of a robot and q
+PUBLIC_JITTED = (*jaxarm.dynamics.__all__, "forward_kinematics", "end_effector_pose", "end_effector_position",
+                 "com_positions", "geometric_jacobian")
 
 
 def _call(name, robot, q):
-    qd = 0.3 * jnp.ones_like(q)
-    args = {"friction_torque": (robot, qd), "potential_energy": (robot, q), "gravity_vector": (robot, q),
-            "mass_matrix": (robot, q), "christoffel_symbols": (robot, q), "inverse_dynamics": (robot, q, qd, qd),
-            "forward_dynamics": (robot, q, qd, qd)}.get(name)
-    if args is None:
-        kinematic = name in ("forward_kinematics", "end_effector_pose", "end_effector_position", "com_positions",
-                             "geometric_jacobian")
-        args = (robot, q) if kinematic else (robot, q, qd)
-    return np.asarray(getattr(jaxarm, name)(*args))
+    """``jaxarm.<name>(robot, ...)`` with its joint-vector arguments, each read off its signature."""
+    function = getattr(jaxarm, name)
+    values = {"q": q, "qd": 0.3 * jnp.ones_like(q), "qdd": 0.3 * jnp.ones_like(q), "tau": 0.3 * jnp.ones_like(q)}
+    arguments = list(inspect.signature(function).parameters)[1:]
+    return np.asarray(function(robot, *(values[a] for a in arguments)))
 
 
 @pytest.mark.parametrize("name", PUBLIC_JITTED)

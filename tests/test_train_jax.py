@@ -10,6 +10,7 @@ import jax
 import pytest
 
 from jaxarm.envs import register_envs
+from tiers import tiered
 from jaxarm.train.config import ConfigError, load_config
 from jaxarm.train.evaluate import HELD_OUT_SEED, evaluate, random_policy
 
@@ -42,8 +43,7 @@ def _config(tmp_path, algo, *overrides):
 
 # jax.APG's update back-propagates through 20 simulator steps: ~15 s to trace and ~15 s to compile on
 # planar2 (README, "Tests"), the longest smoke test; -m extended (CI runs it). jax.PPO by default.
-@pytest.mark.parametrize("algo", [pytest.param(a, marks=pytest.mark.extended) if a == "jax.APG" else a
-                                  for a in sorted(ALGOS)])
+@pytest.mark.parametrize("algo", tiered(sorted(ALGOS), ("jax.PPO",)))
 def test_jitted_trainer_learns_and_writes_its_run_folder(tmp_path, algo):
     from jaxarm.train.run import load_policy, train
 

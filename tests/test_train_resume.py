@@ -14,6 +14,7 @@ import json
 import pytest
 
 from jaxarm.envs import register_envs
+from tiers import tiered
 from jaxarm.train.config import load_config
 from jaxarm.train.run import RunFolder, train
 
@@ -69,8 +70,7 @@ def _config(tmp_path, text):
 
 # jax.PPO's resume compiles its trainer for a second config (~14 s): -m extended (CI runs it); the
 # SB3 cases run by default.
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.extended) if n == "jax_ppo" else n
-                                  for n in sorted(CONFIGS)])
+@pytest.mark.parametrize("name", tiered(sorted(CONFIGS), ("sb3_ppo", "sb3_sac")))
 def test_resume_after_kill_stops_at_total_timesteps(tmp_path, monkeypatch, name):
     config = _config(tmp_path, CONFIGS[name])
     original = RunFolder.write_progress
