@@ -30,7 +30,8 @@ solver, the physics jaxarm runs), same dt and integrator; the ratio column uses 
 two. MJX: ``mujoco.mjx`` (jit, vmap, scan) on the unconstrained model (``--no-mjx`` skips it).
 Latency (``--latency-only`` for just these): one step of one arm from Python, state fed back --
 ``Simulator.step`` (the pure function, a ``SimState`` in and out), ``Stepper.step`` followed by
-reading ``stepper.q`` (the state kept on the device, as ``mj_step`` keeps ``mjData``), a trivial
+reading ``stepper.q`` (the state kept on the device, as ``mj_step`` keeps ``mjData``), the same with
+``backend="c"`` (the traced step translated to C; NumPy torques), a trivial
 jitted call (the floor of any jitted call on the machine) and ``mujoco.mj_step``; and the device
 compute of one step at batch 1 (a 2 000-step rollout of one arm divided by 2 000: what a
 single-step call cannot go below, whatever its dispatch).
@@ -202,11 +203,13 @@ def step_call(robot, dtype):
     return call
 
 
-def stepper_call(robot, dtype):
-    """One ``Stepper.step`` (state kept on the device) plus reading q back as NumPy: what a Python
-    control loop does, as with ``mj_step`` and ``data.qpos``."""
+def stepper_call(robot, dtype, backend="xla"):
+    """One ``Stepper.step`` (state kept on the device, or in host memory for ``backend="c"``) plus
+    reading q back as NumPy: what a Python control loop does, as with ``mj_step`` and ``data.qpos``."""
     robot, state, tau = _one_arm(robot, dtype)
-    stepper = jaxarm.Simulator(robot, dt=1e-3).stepper(robot, state)
+    stepper = jaxarm.Simulator(robot, dt=1e-3).stepper(robot, state, backend=backend)
+    if backend == "c":
+        tau = np.asarray(tau)  # a host loop's torques; a device array would add its transfer
 
     def call():
         stepper.step(tau)
@@ -269,7 +272,7 @@ def _table(rows, meta):
             f"{r['mujoco_constrained_steps_per_s'] / 1e6:.3g} | {r['steps_per_s'] / best_mj:.2f} | "
             + (f"{mjx_ / 1e6:.3g} | {r['steps_per_s'] / mjx_:.1f} |" if mjx_ else "n/a | n/a |"))
     if meta.get("latency"):
-        lines += ["", "Per-call latency from Python, one arm, one step, state fed back, torques a device array; and the device compute of one step at batch 1 "
+        lines += ["", "Per-call latency from Python, one arm, one step, state fed back, torques a device array (NumPy for backend='c'); and the device compute of one step at batch 1 "
                   "(medians of 2000 calls each, taken in turns): "
                   + ", ".join(f"{k} {v * 1e6:.1f} us" for k, v in meta["latency"].items())]
     return "\n".join(lines) + "\n"
@@ -350,6 +353,7 @@ def _main(argv=None):
             for d in args.dtypes:
                 calls[f"Simulator.step {name} {d}"] = step_call(robot, jnp.dtype(d))
                 calls[f"Stepper.step + q {name} {d}"] = stepper_call(robot, jnp.dtype(d))
+                calls[f"Stepper.step + q, backend='c' {name} {d}"] = stepper_call(robot, jnp.dtype(d), "c")
             calls[f"mujoco mj_step {name}"] = mj_step_call(robot)
         lat = _interleaved_medians(calls)
         for name in args.models:

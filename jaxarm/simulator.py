@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxarm import _packing, sim
+from jaxarm import _jaxpr_c, _packing, sim
 from jaxarm.dynamics import require_nonsingular
 from jaxarm.integrators import check_options, warn_if_limits_unstable
 from jaxarm.robot import Robot
@@ -196,13 +196,15 @@ class Simulator:
         return self.rollout(robot, states, tau, dt, robot_axis=robot_axis, keep_trajectory=False,
                             _caller="Simulator.step", _one_step=True)[0]
 
-    def stepper(self, robot: Robot, state: SimState, dt: float | None = None):
+    def stepper(self, robot: Robot, state: SimState, dt: float | None = None, *, backend: str = "xla"):
         """A ``jaxarm.stepper.Stepper``: these arms stepped in place from Python (a control loop), the
-        state kept on the device as one buffer; ``stepper.step(tau)``, then ``stepper.q``/``.qd`` (NumPy).
-        The lowest per-call latency (docs/simulator.md, "Latency"); same physics as ``step``."""
+        state kept as one buffer; ``stepper.step(tau)``, then ``stepper.q``/``.qd`` (NumPy). Same physics
+        as ``step``. ``backend="xla"`` runs the compiled step on JAX's device; ``backend="c"`` translates
+        that same traced step to C and builds it with the system's compiler (CPU, for one or a few arms:
+        the lowest latency; docs/simulator.md, "Latency")."""
         from jaxarm.stepper import Stepper  # stepper.py imports this module
 
-        return Stepper(self, robot, state, dt)
+        return Stepper(self, robot, state, dt, backend=backend)
 
     def _packed_robot(self, robot, dt, states, tau):
         """(buffer, treedef, shapes) of ``robot`` and the step settings, cached for the last robot
@@ -248,6 +250,26 @@ class Simulator:
                                                 shapes=shapes, static=static), compiler_options=FAST_MATH)
             self._packed_steps[key] = program
         return program
+
+    def _stepper_c_program(self, treedef, shapes, dtype):
+        """``_stepper_program``'s step of one arm translated to C (``jaxarm._jaxpr_c``) and run on every
+        row of the state (the vmapped step, one arm at a time); one per robot layout and dtype, for every
+        batch size."""
+        key = ("stepper-c", treedef, shapes, np.dtype(dtype))
+        program = self._packed_steps.get(key)
+        if program is None:
+            size = sum(int(np.prod(s, dtype=int)) for s in shapes) + 3
+            n = self.structure.dof
+            arguments = [jax.ShapeDtypeStruct(shape, dtype) for shape in ((size,), (1, 2 * n + 2), (1, n))]
+            traced = jax.make_jaxpr(self._stepper_program(treedef, shapes).__wrapped__)(*arguments)
+            try:
+                program = _jaxpr_c.CProgram(traced, batched=(False, True, True))
+            except NotImplementedError as error:
+                raise NotImplementedError(f"Simulator.stepper(backend='c'): {error} (dynamics={self.dynamics!r}, "
+                                          f"integrator={self.integrator!r}); use backend='xla'") from None
+            self._packed_steps[key] = program
+        return program
+
 
 def _same_setting(a, b) -> bool:
     """Identity, or equal Python numbers (an array ``dt`` is compared by identity: no transfer)."""

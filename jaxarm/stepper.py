@@ -29,14 +29,20 @@ from jaxarm.robot import Robot
 from jaxarm.sim import SimState
 from jaxarm.simulator import _any_tracer
 
+BACKENDS = ("xla", "c")
+
 
 class Stepper:
     """``simulator``'s arms, stepped in place (see the module docstring); build it with
     ``Simulator.stepper(robot, state, dt=None)``."""
 
-    def __init__(self, simulator, robot: Robot, state: SimState, dt: float | None = None):
+    def __init__(self, simulator, robot: Robot, state: SimState, dt: float | None = None, backend: str = "xla"):
+        if backend not in BACKENDS:
+            raise ValueError(f"Simulator.stepper: backend={backend!r}; expected one of {list(BACKENDS)}")
         self._simulator = simulator
         self._n = simulator.structure.dof
+        self.backend = backend
+        self._layout = None
         self.set_robot(robot, dt)
         self.reset(state)
 
@@ -46,6 +52,13 @@ class Stepper:
         if getattr(tau, "shape", None) != self._tau_shape:
             raise ValueError(f"Stepper.step: tau has shape {getattr(tau, 'shape', type(tau).__name__)}; "
                              f"expected {self._tau_shape}")
+        if self.backend == "c":
+            self._tau[...] = tau  # cast and copied into the buffer whose address the program holds
+            self._function(self._batch, self._robot_address, self._addresses[self._current], self._tau_address,
+                           self._addresses[1 - self._current])
+            self._current = 1 - self._current
+            self._host = None
+            return
         if tau.dtype != self._dtype:
             tau = np.asarray(tau, self._dtype)
         self._state = self._program(self._robot, self._state, tau)
@@ -105,7 +118,14 @@ class Stepper:
             raise TypeError(f"Stepper.set_robot: the robot's dtype is {buffer.dtype}; this stepper's state is "
                             f"{self._dtype}")
         self._robot, self._dtype = buffer, buffer.dtype
-        self._program = simulator._stepper_program(treedef, shapes)
+        self._layout = (treedef, shapes)
+        if self.backend == "xla":
+            self._program = simulator._stepper_program(treedef, shapes)
+        else:
+            self._robot = np.array(buffer)  # the C program reads it in place
+            self._robot_address = self._robot.ctypes.data
+            if getattr(self, "_tau_shape", None) is not None:
+                self._bind_c_program()
 
     def reset(self, state: SimState) -> None:
         """Start again from ``state`` (q, qd (B, n), t, diverged (B,)); a new batch size compiles anew."""
@@ -123,14 +143,33 @@ class Stepper:
             raise TypeError(f"Simulator.stepper: state.q has dtype {q.dtype}; the robot's is {self._dtype} "
                             "(make the state with jaxarm.init_state(robot, ...))")
         columns = [q, np.asarray(state.qd), np.asarray(state.t)[:, None], np.asarray(state.diverged)[:, None]]
-        self._state = jnp.asarray(np.concatenate([c.astype(self._dtype) for c in columns], axis=1))
+        packed = np.concatenate([c.astype(self._dtype) for c in columns], axis=1)
         self._tau_shape = (batch, n)
         self._host = None
+        if self.backend == "xla":
+            self._state = jnp.asarray(packed)
+            return
+        # Two state buffers, stepped from one into the other: their addresses are taken once (reading an
+        # array's address costs more than the step of a 4-DOF arm).
+        self._buffers = (packed, np.empty_like(packed))
+        self._addresses = tuple(b.ctypes.data for b in self._buffers)
+        self._current = 0
+        self._tau = np.zeros((batch, n), self._dtype)
+        self._tau_address = self._tau.ctypes.data
+        self._bind_c_program()
+
+    def _bind_c_program(self) -> None:
+        program = self._simulator._stepper_c_program(*self._layout, self._dtype)
+        self._program, self._function, self._batch = program, program.batched_function, self._tau_shape[0]
 
     def _read(self) -> np.ndarray:
         if self._host is None:
-            self._host = np.asarray(self._state)
+            if self.backend == "xla":
+                self._host = np.asarray(self._state)
+            else:  # a snapshot, as the XLA backend's: the next step writes into the other buffer
+                self._host = self._buffers[self._current].copy()
+                self._host.flags.writeable = False
         return self._host
 
     def __repr__(self):
-        return f"Stepper({self._tau_shape[0]} arms, {self._simulator!r})"
+        return f"Stepper({self._tau_shape[0]} arms, backend={self.backend!r}, {self._simulator!r})"

@@ -64,6 +64,14 @@ def pytest_collection_modifyitems(config, items):
 # 98-132 s) but writing every executable cost more elsewhere (test_float32 171 s -> 245 s; the
 # whole suite from a fresh clone 27 min). For local runs, set JAX_COMPILATION_CACHE_DIR yourself
 # to keep a cache across runs; it is then passed to jax below (and inherited by subprocesses).
+# The C backend (Simulator.stepper(backend="c")) caches the libraries it builds under ~/.cache/jaxarm;
+# the suite builds its own, in a directory of this run (each xdist worker its own), so that every run
+# pays and checks the build.
+if "JAXARM_CACHE_DIR" not in os.environ:
+    import tempfile
+
+    os.environ["JAXARM_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxarm-test-cache-")
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
