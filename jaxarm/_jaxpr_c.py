@@ -586,8 +586,13 @@ def build(source: str) -> str:
     path = os.path.join(directory, f"{digest}.so")
     if os.path.exists(path):
         return path
-    os.makedirs(directory, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=directory) as work:
+    try:
+        os.makedirs(directory, exist_ok=True)
+        work_directory = tempfile.TemporaryDirectory(dir=directory)
+    except OSError as error:
+        raise RuntimeError(f"backend='c': cannot write its build cache {directory!r} ({error}); set "
+                           "JAXARM_CACHE_DIR to a writable directory") from None
+    with work_directory as work:
         c_file, library = os.path.join(work, "program.c"), os.path.join(work, "program.so")
         with open(c_file, "w") as f:
             f.write(source)

@@ -15,6 +15,13 @@ It runs the same one-step program as ``Simulator.step`` (``jaxarm.simulator._rol
 ``Simulator._stepper_program``; tested equal to the reference rollout).
 What recompiles: a new batch size, dtype or robot layout. What does not: ``set_robot`` with new
 masses, inertias, friction or limits, a new ``dt``, or ``reset``.
+
+``backend="c"`` (``Simulator.stepper(robot, state, dt, backend="c")``): that same one-step program,
+traced for one arm, is translated to C (``jaxarm._jaxpr_c``), built once with the system's C compiler
+(cached under ``$JAXARM_CACHE_DIR``, default ``~/.cache/jaxarm``) and run on each arm in turn, the state
+in host memory. It has no dispatch cost: a 7-DOF step from Python takes about as long as ``mj_step``
+(docs/simulator.md, "Latency"). The program is the same for every batch size (a new one builds
+nothing); the XLA backend is the one for large batches, and the only one inside ``jit``/``grad``.
 """
 
 from __future__ import annotations
