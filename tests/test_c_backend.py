@@ -105,7 +105,7 @@ def _limit_crossing_case(robot, batch=3, seed=0):
     return sim.init_state(robot, jnp.asarray(q), jnp.asarray(qd)), taus
 
 
-@pytest.mark.parametrize("name", tiered(MODELS, default={"rrpr", "panda"}))
+@pytest.mark.parametrize("name", tiered(MODELS, default={"rrpr"}))
 def test_the_c_stepper_equals_the_xla_stepper_on_every_model(name):
     robot = jaxarm.load_robot(name)
     states, taus = _limit_crossing_case(robot)

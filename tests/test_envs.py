@@ -255,7 +255,7 @@ def test_truncation_at_horizon_and_no_termination():
 def test_domain_randomisation_scales_per_episode(rrpr):
     params = core.make_params(rrpr, mass_range=(0.5, 1.5), inertia_range=(0.8, 1.2), friction_range=(0.0 + 0.1, 2.0))
     keys = jax.random.split(jax.random.PRNGKey(0), 64)
-    _, states = jax.vmap(core.reset, in_axes=(0, None))(keys, params)  # a vmap over robots, no rebuild
+    _, states = jax.jit(jax.vmap(core.reset, in_axes=(0, None)))(keys, params)  # a vmap over robots, no rebuild
     ratio = np.asarray(states.robot.mass) / np.asarray(rrpr.mass)[None, :]
     assert ratio.min() >= 0.5 and ratio.max() <= 1.5 and ratio.std() > 0.1
     inertia_ratio = np.asarray(states.robot.inertia)[:, 0, 0, 0] / float(rrpr.inertia[0, 0, 0])
@@ -266,10 +266,10 @@ def test_domain_randomisation_scales_per_episode(rrpr):
     np.testing.assert_allclose(fv, fc, rtol=1e-12)
     np.testing.assert_allclose(fv, fv[:, :1] * np.ones((1, 4)), rtol=1e-12)
     # The randomised plant is simulated: the same action gives different motions.
-    obs, nxt, *_ = jax.vmap(core.step, in_axes=(0, 0, None))(states, jnp.ones((64, 4)), params)
+    obs, nxt, *_ = jax.jit(jax.vmap(core.step, in_axes=(0, 0, None)))(states, jnp.ones((64, 4)), params)
     assert np.std(np.asarray(nxt.sim.qd)[:, 0]) > 0
     # Off by default: the nominal robot.
-    _, s = core.reset(jax.random.PRNGKey(1), core.make_params(rrpr))
+    _, s = jax.jit(core.reset)(jax.random.PRNGKey(1), core.make_params(rrpr))
     np.testing.assert_array_equal(np.asarray(s.robot.mass), np.asarray(rrpr.mass))
 
 

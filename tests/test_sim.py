@@ -17,6 +17,7 @@ import pytest
 import jaxarm
 from jaxarm import controllers, sim
 from jaxarm.dynamics import kinetic_energy, potential_energy
+from jaxarm.structure import RobotStructure
 
 # Penetration allowed beyond a joint limit by the spring-damper contact model [m]:
 # the static estimate F / (m_j w^2), m_j = 1 / (D^-1)_jj, is < 0.5 mm for the loads used here.
@@ -352,11 +353,15 @@ def test_a_joint_alone_in_contact_oscillates_at_the_limit_frequency(dynamics):
     inside theirs, so joint j's is the only contact)."""
     name = "panda"  # 7 DOF, strongly coupled: D_jj (D^-1)_jj up to 34
     robot = jaxarm.load_robot(name)
-    free = robot.replace(q_lower=jnp.full_like(robot.q_lower, -jnp.inf), q_upper=jnp.full_like(robot.q_upper, jnp.inf))
+    # limits far away rather than infinite: the same structure, so the fast path compiles once, not twice
+    free = robot.replace(q_lower=jnp.full_like(robot.q_lower, -1e6), q_upper=jnp.full_like(robot.q_upper, 1e6))
     w, zeta, e, v = 100.0, 1.0, 0.01, -0.3
     rng = np.random.default_rng(3)
+    # the fast path specialised on the structure (as the Simulator runs it): it compiles in a third of the time
+    structure = RobotStructure.of(robot) if dynamics == "fast" else None
     accel = jax.jit(lambda r, q, qd: sim.acceleration(r, q, qd, jnp.zeros(robot.dof), limit_frequency=w,
-                                                      limit_damping_ratio=zeta, dynamics=dynamics))
+                                                      limit_damping_ratio=zeta, dynamics=dynamics,
+                                                      structure=structure))
     mass_matrix = jax.jit(jaxarm.mass_matrix)
     for j in range(robot.dof):
         q = jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=10 + j)[0])
