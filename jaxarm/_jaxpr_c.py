@@ -49,6 +49,9 @@ _LIBM = {"sin": "sin", "cos": "cos", "tan": "tan", "asin": "asin", "acos": "acos
 _LIBM2 = {"atan2": "atan2", "pow": "pow", "rem": "fmod", "nextafter": "nextafter"}
 _INFIX = {"add": "+", "add_any": "+", "sub": "-", "mul": "*", "div": "/", "eq": "==", "ne": "!=", "lt": "<",
           "le": "<=", "gt": ">", "ge": ">="}
+# {a}: the operand; {f}: "f" for float32 (libm's float names)
+_UNARY_TEMPLATES = {"is_finite": "(isfinite({a}) != 0)", "sign": "(({a}) > 0 ? 1 : (({a}) < 0 ? -1 : ({a})))",
+                    "rsqrt": "(1 / sqrt{f}({a}))", "logistic": "(1 / (1 + exp{f}(-({a}))))", "square": "({a} * {a})"}
 _LOGICAL = {"and": ("&&", "&"), "or": ("||", "|"), "xor": ("!=", "^")}
 _IDENTITY = {"copy", "copy_p", "reduce_precision", "optimization_barrier", "stop_gradient"}
 _CALLS = {"jit": "jaxpr", "pjit": "jaxpr", "closed_call": "call_jaxpr", "core_call": "call_jaxpr",
@@ -294,7 +297,7 @@ class _Translator:
                 return (lambda a: f"(({a}) != ({a}) ? 0 : (({a}) <= {low} ? {low} : (({a}) >= {high} ? {high} : "
                                   f"({c_type})({a}))))"), args
             return (lambda a: f"(({c_type})({a}))"), args
-        if not floating and name not in ("abs", "sign", "integer_pow", "square", "rem", "pow"):
+        if not floating and name not in ("abs", "sign", "integer_pow", "square", "rem"):
             raise NotImplementedError(f"the C backend translates {name!r} for floats only")
         if name in _LIBM:
             if name == "abs" and not floating:
@@ -309,16 +312,9 @@ class _Translator:
         if name == "round":
             function = ("rint" if int(params["rounding_method"]) == 1 else "round") + suffix
             return (lambda a: f"{function}({a})"), args
-        if name == "is_finite":
-            return (lambda a: f"(isfinite({a}) != 0)"), args
-        if name == "sign":
-            return (lambda a: f"(({a}) > 0 ? 1 : (({a}) < 0 ? -1 : ({a})))"), args
-        if name == "rsqrt":
-            return (lambda a: f"(1 / sqrt{suffix}({a}))"), args
-        if name == "logistic":
-            return (lambda a: f"(1 / (1 + exp{suffix}(-({a}))))"), args
-        if name == "square":
-            return (lambda a: f"({a} * {a})"), args
+        if name in _UNARY_TEMPLATES:
+            template = _UNARY_TEMPLATES[name]
+            return (lambda a: template.format(a=a, f=suffix)), args
         if name == "integer_pow":
             y = int(params["y"])
             def power(a):
@@ -421,6 +417,14 @@ class _Translator:
         self.out.depth -= 1
         self.out.emit("}")
 
+    def _carries(self, init):
+        """Mutable copies of a loop's initial values."""
+        carries = []
+        for value in init:
+            carries.append(self.out.array(value.shape, value.dtype))
+            self.out.copy(carries[-1], value)
+        return carries
+
     def _commit(self, targets, values):
         """targets[k] <- values[k] for all k, through temporaries (a value may alias another target)."""
         temporaries = []
@@ -435,11 +439,7 @@ class _Translator:
         body = params["jaxpr"]
         length, n_consts, n_carry = int(params["length"]), int(params["num_consts"]), int(params["num_carry"])
         consts, init, xs = args[:n_consts], args[n_consts:n_consts + n_carry], args[n_consts + n_carry:]
-        carries = []
-        for value in init:
-            carry = self.out.array(value.shape, value.dtype)
-            self.out.copy(carry, value)
-            carries.append(carry)
+        carries = self._carries(init)
         y_avals = [v.aval for v in body.jaxpr.outvars[n_carry:]]
         ys = [self.out.array((length,) + tuple(a.shape), a.dtype) for a in y_avals]
         index = self.out.name("s")
@@ -461,11 +461,7 @@ class _Translator:
     def while_loop(self, params, args):
         n_cond, n_body = int(params["cond_nconsts"]), int(params["body_nconsts"])
         cond_consts, body_consts, init = args[:n_cond], args[n_cond:n_cond + n_body], args[n_cond + n_body:]
-        carries = []
-        for value in init:
-            carry = self.out.array(value.shape, value.dtype)
-            self.out.copy(carry, value)
-            carries.append(carry)
+        carries = self._carries(init)
         self.out.emit("for (;;) {")
         self.out.depth += 1
         (predicate,) = self.closed(params["cond_jaxpr"], list(cond_consts) + carries)
