@@ -31,7 +31,7 @@ two. MJX: ``mujoco.mjx`` (jit, vmap, scan) on the unconstrained model (``--no-mj
 Latency (``--latency-only`` for just these): one step of one arm from Python, state fed back --
 ``Simulator.step`` (the pure function, a ``SimState`` in and out), ``Stepper.step`` followed by
 reading ``stepper.q`` (the state kept on the device, as ``mj_step`` keeps ``mjData``), the same with
-``backend="c"`` (the traced step translated to C; NumPy torques), a trivial
+``backend="c"`` (the traced step translated to C; NumPy torques) and its bare C program, a trivial
 jitted call (the floor of any jitted call on the machine) and ``mujoco.mj_step``; and the device
 compute of one step at batch 1 (a 2 000-step rollout of one arm divided by 2 000: what a
 single-step call cannot go below, whatever its dispatch).
@@ -217,6 +217,33 @@ def stepper_call(robot, dtype, backend="xla"):
     return call
 
 
+def c_stepper_build_and_program(robot, dtype):
+    """(seconds to build ``Simulator.stepper(..., backend="c")`` from nothing -- trace, translate, C
+    compile -- in an empty cache directory, and a call of its bare C program: one ``ctypes`` call on
+    buffers whose addresses are taken once, without the ``Stepper``'s Python)."""
+    import tempfile
+
+    robot, state, _ = _one_arm(robot, dtype)
+    previous = os.environ.get("JAXARM_CACHE_DIR")
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["JAXARM_CACHE_DIR"] = cache
+        try:
+            start = time.perf_counter()
+            stepper = jaxarm.Simulator(robot, dt=1e-3).stepper(robot, state, backend="c")
+            build_s = time.perf_counter() - start
+        finally:
+            if previous is None:
+                del os.environ["JAXARM_CACHE_DIR"]
+            else:
+                os.environ["JAXARM_CACHE_DIR"] = previous
+    function, addresses = stepper._function, (stepper._robot_address, stepper._addresses[0], stepper._tau_address,
+                                              stepper._addresses[1])
+
+    def call(stepper=stepper):  # the default keeps the stepper, whose buffers the addresses point into, alive
+        function(1, *addresses)
+    return build_s, call
+
+
 def trivial_call():
     """A jitted ``x + 1`` on a (4,) array: the floor of any jitted call on this machine."""
     x = jnp.zeros(4, jnp.float32)
@@ -275,6 +302,9 @@ def _table(rows, meta):
         lines += ["", "Per-call latency from Python, one arm, one step, state fed back, torques a device array (NumPy for backend='c'); and the device compute of one step at batch 1 "
                   "(medians of 2000 calls each, taken in turns): "
                   + ", ".join(f"{k} {v * 1e6:.1f} us" for k, v in meta["latency"].items())]
+    if meta.get("c_stepper_build_s"):
+        lines += ["", "Building Simulator.stepper(backend='c') from an empty cache (trace, translate, C compile): "
+                  + ", ".join(f"{k} {v:.2f} s" for k, v in meta["c_stepper_build_s"].items())]
     return "\n".join(lines) + "\n"
 
 
@@ -345,7 +375,7 @@ def _main(argv=None):
                     print(f"{name} {dtype} {integrator} [{call}]: {r['steps_per_s'] / 1e6:.3g} M steps/s "
                           f"({r['steps_per_s'] / best:.2f}x MuJoCo), compile {r['compile_s']:.1f} s, "
                           f"{r['flops_per_step']:.0f} flops/step", flush=True)
-    lat = {}
+    lat, c_builds = {}, {}
     if not args.no_latency:
         calls = {"trivial jitted call": trivial_call()}
         for name in args.models:
@@ -354,6 +384,9 @@ def _main(argv=None):
                 calls[f"Simulator.step {name} {d}"] = step_call(robot, jnp.dtype(d))
                 calls[f"Stepper.step + q {name} {d}"] = stepper_call(robot, jnp.dtype(d))
                 calls[f"Stepper.step + q, backend='c' {name} {d}"] = stepper_call(robot, jnp.dtype(d), "c")
+                build_s, calls[f"the C program alone (one ctypes call) {name} {d}"] = c_stepper_build_and_program(
+                    robot, jnp.dtype(d))
+                c_builds[f"{name} {d}"] = round(build_s, 2)
             calls[f"mujoco mj_step {name}"] = mj_step_call(robot)
         lat = _interleaved_medians(calls)
         for name in args.models:
@@ -364,6 +397,7 @@ def _main(argv=None):
                 machine=f"{platform.machine()}, {os.cpu_count()} cores ({platform.platform()})",
                 jax=jax.__version__, mujoco=mujoco.__version__, batch=args.batch, steps=args.steps, dt=args.dt,
                 repeats=args.repeats, nthread=args.nthread, matmul_gflops=matmul_gflops(), latency=lat,
+                c_stepper_build_s=c_builds,
                 load_before=load_before, load_after=[round(x, 1) for x in _load()],
                 command="python bench/simulator.py " + " ".join(argv if argv is not None else os.sys.argv[1:]))
     (out / "results.json").write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
