@@ -59,6 +59,7 @@ _CALLS = {"jit": "jaxpr", "pjit": "jaxpr", "closed_call": "call_jaxpr", "core_ca
           "remat": "jaxpr", "checkpoint": "jaxpr", "custom_lin": None}
 _REDUCTIONS = {"reduce_sum": ("+", "0"), "reduce_prod": ("*", "1"), "reduce_max": ("max", "-INFINITY"),
                "reduce_min": ("min", "INFINITY"), "reduce_and": ("&&", "1"), "reduce_or": ("||", "0")}
+_CUMULATIVE = {"cumsum": "+", "cumprod": "*", "cummax": "max", "cummin": "min"}
 _STACK_LIMIT = 1 << 20  # bytes of local arrays: a thread's stack is 8 MiB by default on Linux
 
 
@@ -177,6 +178,16 @@ class _Emitter:
         self.assign(out, lambda a: a, [source])
 
 
+def _combiner(name, op, dtype):
+    """The C expression of ``a op b`` for a reduction or a cumulative primitive ``name``."""
+    if op not in ("max", "min"):
+        return lambda a, b: f"({a} {op} {b})"
+    if np.dtype(dtype).kind != "f":
+        raise NotImplementedError(f"the C backend takes {name!r} over floats only")
+    suffix = "f" if np.dtype(dtype) == np.float32 else ""
+    return lambda a, b: f"jx_{op}{suffix}({a}, {b})"
+
+
 def _literal_or_var(env, atom) -> _Value:
     if not hasattr(atom, "val"):
         return env[atom]
@@ -247,6 +258,8 @@ class _Translator:
             return [self.layout(name, params, args, aval)]
         if name in _REDUCTIONS:
             return [self.reduction(name, params, args[0], aval)]
+        if name in _CUMULATIVE:
+            return [self.cumulative(name, params, args[0], aval)]
         if name == "dot_general":
             return [self.dot_general(params, args, aval)]
         result = out.array(aval.shape, aval.dtype)
@@ -371,21 +384,29 @@ class _Translator:
         if not axes:
             self.out.copy(result, source)
             return result
-        if op in ("max", "min"):
-            if source.dtype.kind != "f":
-                raise NotImplementedError(f"the C backend reduces {name!r} over floats only")
-            suffix = "f" if source.dtype == np.float32 else ""
-            combine = lambda a, b: f"jx_{op}{suffix}({a}, {b})"
-        else:
-            combine = lambda a, b: f"({a} {op} {b})"
-        if aval.dtype == np.bool_ or source.dtype.kind != "f":
-            identity = {"max": "0", "min": "0"}.get(op, identity)
+        combine = _combiner(name, op, source.dtype)
         self.out.assign(result, lambda: identity, [])
         kept = [d for d in range(len(source.shape)) if d not in axes]
         index = np.arange(source.size).reshape(source.shape)
         moved = np.transpose(index, kept + list(axes)).reshape(result.size, -1)
         for column in moved.T:
             self.out.assign(result, combine, [result, (source, column)])
+        return result
+
+    def cumulative(self, name, params, source, aval):
+        combine = _combiner(name, _CUMULATIVE[name], source.dtype)
+        result = self.out.array(aval.shape, aval.dtype)
+        axis = int(params["axis"])
+        index = np.moveaxis(np.arange(source.size).reshape(source.shape), axis, 0)
+        if params.get("reverse"):
+            index = index[::-1]
+        index = index.reshape(index.shape[0], -1)  # (along the axis, the other elements), in scan order
+        for k in range(index.shape[0]):
+            for here, before in zip(index[k], index[k - 1] if k else index[k]):
+                term = source.at(int(here))
+                if k:
+                    term = combine(f"{result.base}[{int(before)}]", term)
+                self.out.emit(f"{result.base}[{int(here)}] = {term};")
         return result
 
     def dot_general(self, params, args, aval):
@@ -448,6 +469,9 @@ class _Translator:
         self.out.depth += 1
         x_slices = []
         for x in xs:
+            if x.literal is not None:  # a one-element constant: its one slice is itself
+                x_slices.append(_Value(x.shape[1:], x.dtype, literal=x.literal))
+                continue
             size = x.size // length
             x_slices.append(_Value(x.shape[1:], x.dtype, base=f"({x.base} + {step} * {size})"))
         outputs = self.closed(body, list(consts) + carries + x_slices)

@@ -130,3 +130,15 @@ def test_the_c_stepper_runs_rk4_with_substeps_as_xla_does(rrpr):
         c.step(tau)
     np.testing.assert_allclose(c.q, xla.q, rtol=STEPPER_TOL, atol=STEPPER_TOL)
     np.testing.assert_allclose(c.qd, xla.qd, rtol=STEPPER_TOL, atol=STEPPER_TOL)
+
+
+def test_loops_over_constants_and_integer_reductions_match_xla():
+    x = jnp.asarray(np.random.default_rng(2).normal(size=(4, 3)))
+
+    def fn(x):
+        ones = jnp.ones((1,))  # a one-element constant scanned over: its one slice is itself
+        total, _ = jax.lax.scan(lambda c, k: (c + k * x[0, 0], None), 0.0, ones)
+        counts = (x > 0).astype(jnp.int32)
+        return total, jnp.sum(counts, axis=0), jnp.all(x > -5.0), jnp.cumsum(x, axis=0)[-1]
+
+    _assert_same(fn, x)
