@@ -149,6 +149,12 @@ class Robot:
         """A copy with some fields changed (e.g. new masses for domain randomisation)."""
         return dataclasses.replace(self, **changes)
 
+    def without_limits(self) -> "Robot":
+        """A copy with every joint range removed (``q_lower`` = -inf, ``q_upper`` = +inf): no limit
+        contact anywhere. Traceable. A robot without finite limits has another ``RobotStructure`` (a
+        ``Simulator`` folds infinite limits), so a specialised ``Simulator`` of this robot refuses it."""
+        return self.replace(q_lower=jnp.full_like(self.q_lower, -jnp.inf), q_upper=jnp.full_like(self.q_upper, jnp.inf))
+
 
 jax.tree_util.register_dataclass(
     Robot, data_fields=list(_ARRAY_FIELDS), meta_fields=list(_STATIC_FIELDS)

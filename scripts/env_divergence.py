@@ -71,7 +71,7 @@ def diverged_without_limits(robot: str, dt: float, n_arms: int = 128, seconds: f
     import jaxarm
 
     model = jaxarm.load_robot(robot)
-    free = model.replace(q_lower=jnp.full_like(model.q_lower, -jnp.inf), q_upper=jnp.full_like(model.q_upper, jnp.inf))
+    free = model.without_limits()
     rng = np.random.default_rng(0)
     held = int(round(0.02 / dt))
     u = rng.uniform(-1.0, 1.0, (int(round(seconds / 0.02)), n_arms, model.dof)) * np.asarray(model.effort_limit)

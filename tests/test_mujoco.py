@@ -97,7 +97,7 @@ def test_zero_torque_trajectory_matches_mujoco_euler(name):
     """
     robot, model = _load(name, coulomb=False)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_LIMIT
-    free = robot.replace(q_lower=jnp.full(robot.dof, -jnp.inf), q_upper=jnp.full(robot.dof, jnp.inf))
+    free = robot.without_limits()
     data = mujoco.MjData(model)
     q0 = jaxarm.sample_configurations(robot, 1, seed=3)[0]
     qd0 = 0.5 * np.random.default_rng(3).normal(size=robot.dof)

@@ -6,6 +6,7 @@ dynamics for computed-torque control, the conserved energy of a frictionless arm
 finite differences for gradients, and python loops for vmap.
 """
 
+import dataclasses
 import warnings
 
 import chex
@@ -27,10 +28,8 @@ GRAD_RTOL = 1e-5
 
 def frictionless(robot, limits=False):
     n = robot.dof
-    changes = dict(coulomb=jnp.zeros(n), viscous=jnp.zeros(n), effort_limit=jnp.full(n, jnp.inf))
-    if not limits:
-        changes.update(q_lower=jnp.full(n, -jnp.inf), q_upper=jnp.full(n, jnp.inf))
-    return robot.replace(**changes)
+    robot = robot.replace(coulomb=jnp.zeros(n), viscous=jnp.zeros(n), effort_limit=jnp.full(n, jnp.inf))
+    return robot if limits else robot.without_limits()
 
 
 def pendulum():
@@ -260,7 +259,7 @@ def test_no_recompile_across_parameter_changes(rrpr):
 def _loss_setup(rrpr):
     # viscous friction only and no joint limits: smooth dynamics (limits: see docs/simulator.md)
     n = rrpr.dof
-    robot = rrpr.replace(coulomb=jnp.zeros(n), q_lower=jnp.full(n, -jnp.inf), q_upper=jnp.full(n, jnp.inf))
+    robot = rrpr.replace(coulomb=jnp.zeros(n)).without_limits()
     q0 = jnp.array([0.2, 0.6, 0.45, 0.1])
     qd0 = jnp.array([0.3, -0.2, 0.05, 0.5])
     steps, dt = 500, 2e-3
@@ -393,3 +392,19 @@ def test_stiff_limit_warning_at_the_stability_boundary(rrpr):
         jax.eval_shape(lambda s: sim.step(rrpr, s, tau, 5e-3, integrator="rk4"), state)
         unlimited = frictionless(rrpr)  # no finite limits: no contact to destabilise
         jax.eval_shape(lambda s: sim.step(unlimited, s, tau, 5e-3), state)
+
+
+def test_without_limits_removes_every_range_and_nothing_else(rrpr):
+    free = rrpr.without_limits()
+    assert np.all(np.isneginf(free.q_lower)) and np.all(np.isposinf(free.q_upper))
+    for field in dataclasses.fields(rrpr):
+        if field.name not in ("q_lower", "q_upper"):
+            np.testing.assert_array_equal(np.asarray(getattr(free, field.name)), np.asarray(getattr(rrpr, field.name)),
+                                          err_msg=field.name)
+    finite = np.isfinite(np.asarray(rrpr.q_upper))
+    assert finite.any()
+    q = jnp.where(finite, rrpr.q_upper + 0.05, 0.3)  # past every finite upper limit
+    qd, tau = jnp.zeros(rrpr.dof), jnp.zeros(rrpr.dof)
+    accel = jax.jit(sim.acceleration)
+    np.testing.assert_allclose(accel(free, q, qd, tau), jaxarm.forward_dynamics(free, q, qd, tau), rtol=1e-12, atol=1e-12)
+    assert not np.allclose(accel(rrpr, q, qd, tau), accel(free, q, qd, tau))  # the contact pushes back

@@ -184,7 +184,7 @@ def test_step_from_python_reads_the_robot_it_is_given(rrpr, case):
 
 def _grad_case(rrpr):
     n = rrpr.dof  # smooth dynamics: viscous friction only, no limits (docs/simulator.md)
-    robot = rrpr.replace(coulomb=jnp.zeros(n), q_lower=jnp.full(n, -jnp.inf), q_upper=jnp.full(n, jnp.inf))
+    robot = rrpr.replace(coulomb=jnp.zeros(n)).without_limits()
     states = sim.init_state(robot, jnp.array([[0.2, 0.6, 0.45, 0.1], [-0.3, 0.9, 0.4, 0.7]]),
                             jnp.array([[0.3, -0.2, 0.05, 0.5], [0.1, 0.4, -0.1, -0.3]]))
     taus = jnp.broadcast_to(jaxarm.gravity_vector(robot, states.q[0]), (40, 2, n)) * 1.05

@@ -42,8 +42,7 @@ def sensitivities(robot: str = "rrpr", case: str = "torque", steps: int = 200, n
     if case == "torque_no_coulomb":
         params = dataclasses.replace(params, robot=params.robot.replace(coulomb=0.0 * params.robot.coulomb))
     if case == "torque_no_limits":
-        inf = jnp.full_like(params.robot.q_lower, jnp.inf)
-        params = dataclasses.replace(params, robot=params.robot.replace(q_lower=-inf, q_upper=inf))
+        params = dataclasses.replace(params, robot=params.robot.without_limits())
     task = _jax.BatchTask(params)
     k_net, k_env, k_dir = jax.random.split(jax.random.PRNGKey(seed), 3)
     sizes = [task.obs_size] + list(DEFAULTS["net_arch"]) + [task.act_size]
