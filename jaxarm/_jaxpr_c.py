@@ -178,14 +178,16 @@ class _Emitter:
         self.assign(out, lambda a: a, [source])
 
 
-def _combiner(name, op, dtype):
-    """The C expression of ``a op b`` for a reduction or a cumulative primitive ``name``."""
+def _combiner(op, dtype):
+    """The C expression of ``a op b`` (``op``: an infix operator, ``"max"`` or ``"min"``, NaN-propagating on
+    floats as XLA's) for ``dtype``."""
     if op not in ("max", "min"):
         return lambda a, b: f"({a} {op} {b})"
-    if np.dtype(dtype).kind != "f":
-        raise NotImplementedError(f"the C backend takes {name!r} over floats only")
-    suffix = "f" if np.dtype(dtype) == np.float32 else ""
-    return lambda a, b: f"jx_{op}{suffix}({a}, {b})"
+    if np.dtype(dtype).kind == "f":
+        suffix = "f" if np.dtype(dtype) == np.float32 else ""
+        return lambda a, b: f"jx_{op}{suffix}({a}, {b})"
+    compare = ">" if op == "max" else "<"
+    return lambda a, b: f"(({a}) {compare} ({b}) ? ({a}) : ({b}))"
 
 
 def _literal_or_var(env, atom) -> _Value:
@@ -283,10 +285,7 @@ class _Translator:
         if name == "neg":
             return (lambda a: f"(-{a})"), args
         if name in ("max", "min"):
-            if floating:
-                return (lambda a, b: f"jx_{name}{suffix}({a}, {b})"), args
-            cmp = ">" if name == "max" else "<"
-            return (lambda a, b: f"(({a}) {cmp} ({b}) ? ({a}) : ({b}))"), args
+            return _combiner(name, args[0].dtype), args
         if name == "select_n":
             def select(predicate, *cases):
                 if len(cases) == 2:
@@ -296,10 +295,9 @@ class _Translator:
                     text = f"({predicate} == {k} ? {cases[k]} : {text})"
                 return text
             return select, args
-        if name == "clamp":
-            if floating:
-                return (lambda lo, v, hi: f"jx_min{suffix}(jx_max{suffix}({v}, {lo}), {hi})"), args
-            return (lambda lo, v, hi: f"(({v}) < ({lo}) ? ({lo}) : (({v}) > ({hi}) ? ({hi}) : ({v})))"), args
+        if name == "clamp":  # clamp(lo, x, hi) = min(max(x, lo), hi)
+            at_least, at_most = _combiner("max", args[1].dtype), _combiner("min", args[1].dtype)
+            return (lambda lo, v, hi: at_most(at_least(v, lo), hi)), args
         if name == "convert_element_type":
             c_type = _c_type(dtype)
             if dtype == np.bool_:
@@ -384,7 +382,10 @@ class _Translator:
         if not axes:
             self.out.copy(result, source)
             return result
-        combine = _combiner(name, op, source.dtype)
+        combine = _combiner(op, source.dtype)
+        if op in ("max", "min") and source.dtype.kind != "f":  # the identity of an integer max/min
+            info = np.iinfo(source.dtype)
+            identity = _c_literal(info.min if op == "max" else info.max, source.dtype)
         self.out.assign(result, lambda: identity, [])
         kept = [d for d in range(len(source.shape)) if d not in axes]
         index = np.arange(source.size).reshape(source.shape)
@@ -394,7 +395,7 @@ class _Translator:
         return result
 
     def cumulative(self, name, params, source, aval):
-        combine = _combiner(name, _CUMULATIVE[name], source.dtype)
+        combine = _combiner(_CUMULATIVE[name], source.dtype)
         result = self.out.array(aval.shape, aval.dtype)
         axis = int(params["axis"])
         index = np.moveaxis(np.arange(source.size).reshape(source.shape), axis, 0)

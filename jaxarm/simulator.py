@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxarm import _jaxpr_c, _packing, sim
+from jaxarm import _packing, sim
 from jaxarm.dynamics import require_nonsingular
 from jaxarm.integrators import check_options, warn_if_limits_unstable
 from jaxarm.robot import Robot
@@ -251,16 +251,18 @@ class Simulator:
             self._packed_steps[key] = program
         return program
 
-    def _stepper_c_program(self, treedef, shapes, dtype):
+    def _stepper_c_program(self, treedef, shapes, robot_buffer):
         """``_stepper_program``'s step of one arm translated to C (``jaxarm._jaxpr_c``) and run on every
         row of the state (the vmapped step, one arm at a time); one per robot layout and dtype, for every
-        batch size."""
+        batch size. ``robot_buffer``: the packed robot (``_packing.pack``), for its size and dtype."""
+        from jaxarm import _jaxpr_c  # ctypes, subprocess: only for the C backend
+
+        dtype = robot_buffer.dtype
         key = ("stepper-c", treedef, shapes, np.dtype(dtype))
         program = self._packed_steps.get(key)
         if program is None:
-            size = sum(int(np.prod(s, dtype=int)) for s in shapes) + 3
             n = self.structure.dof
-            arguments = [jax.ShapeDtypeStruct(shape, dtype) for shape in ((size,), (1, 2 * n + 2), (1, n))]
+            arguments = [jax.ShapeDtypeStruct(shape, dtype) for shape in (robot_buffer.shape, (1, 2 * n + 2), (1, n))]
             traced = jax.make_jaxpr(self._stepper_program(treedef, shapes).__wrapped__)(*arguments)
             try:
                 program = _jaxpr_c.CProgram(traced, batched=(False, True, True))

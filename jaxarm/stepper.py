@@ -49,7 +49,7 @@ class Stepper:
         self._simulator = simulator
         self._n = simulator.structure.dof
         self.backend = backend
-        self._layout = None
+        self._layout = self._tau_shape = None
         self.set_robot(robot, dt)
         self.reset(state)
 
@@ -131,11 +131,12 @@ class Stepper:
         else:
             self._robot = np.array(buffer)  # the C program reads it in place
             self._robot_address = self._robot.ctypes.data
-            if getattr(self, "_tau_shape", None) is not None:
+            if self._tau_shape is not None:  # reset has made the state buffers
                 self._bind_c_program()
 
     def reset(self, state: SimState) -> None:
-        """Start again from ``state`` (q, qd (B, n), t, diverged (B,)); a new batch size compiles anew."""
+        """Start again from ``state`` (q, qd (B, n), t, diverged (B,)); a new batch size compiles anew on
+        the XLA backend (the C backend's program serves every batch size)."""
         n = self._n
         q = np.asarray(state.q)
         if q.ndim != 2 or q.shape[1] != n:
@@ -166,7 +167,7 @@ class Stepper:
         self._bind_c_program()
 
     def _bind_c_program(self) -> None:
-        program = self._simulator._stepper_c_program(*self._layout, self._dtype)
+        program = self._simulator._stepper_c_program(*self._layout, self._robot)
         self._program, self._function, self._batch = program, program.batched_function, self._tau_shape[0]
 
     def _read(self) -> np.ndarray:

@@ -139,6 +139,7 @@ def test_loops_over_constants_and_integer_reductions_match_xla():
         ones = jnp.ones((1,))  # a one-element constant scanned over: its one slice is itself
         total, _ = jax.lax.scan(lambda c, k: (c + k * x[0, 0], None), 0.0, ones)
         counts = (x > 0).astype(jnp.int32)
-        return total, jnp.sum(counts, axis=0), jnp.all(x > -5.0), jnp.cumsum(x, axis=0)[-1]
+        return (total, jnp.sum(counts, axis=0), jnp.max(counts - 5, axis=0), jnp.min(counts + 5), jnp.all(x > -5.0),
+                jnp.cumsum(x, axis=0)[-1], jnp.clip(counts, 0, 0))
 
     _assert_same(fn, x)
