@@ -203,45 +203,39 @@ def step_call(robot, dtype):
     return call
 
 
-def stepper_call(robot, dtype, backend="xla"):
-    """One ``Stepper.step`` (state kept on the device, or in host memory for ``backend="c"``) plus
-    reading q back as NumPy: what a Python control loop does, as with ``mj_step`` and ``data.qpos``."""
-    robot, state, tau = _one_arm(robot, dtype)
-    stepper = jaxarm.Simulator(robot, dt=1e-3).stepper(robot, state, backend=backend)
-    if backend == "c":
-        tau = np.asarray(tau)  # a host loop's torques; a device array would add its transfer
-
+def _stepper_loop_call(stepper, tau):
     def call():
         stepper.step(tau)
         return stepper.q
     return call
 
 
-def c_stepper_build_and_program(robot, dtype):
-    """(seconds to build ``Simulator.stepper(..., backend="c")`` from nothing -- trace, translate, C
-    compile -- in an empty cache directory, and a call of its bare C program: one ``ctypes`` call on
+def stepper_call(robot, dtype):
+    """One ``Stepper.step`` (state kept on the device) plus reading q back as NumPy: what a Python
+    control loop does, as with ``mj_step`` and ``data.qpos``."""
+    robot, state, tau = _one_arm(robot, dtype)
+    return _stepper_loop_call(jaxarm.Simulator(robot, dt=1e-3).stepper(robot, state), tau)
+
+
+def c_stepper_calls(robot, dtype):
+    """For ``Simulator.stepper(..., backend="c")`` built from nothing in an empty cache directory: the
+    seconds it took (trace, translate, C compile); its ``stepper_call`` (NumPy torques, a host loop's: a
+    device array would add its transfer); and a call of its bare C program (one ``ctypes`` call on
     buffers whose addresses are taken once, without the ``Stepper``'s Python)."""
     import tempfile
+    from unittest import mock
 
-    robot, state, _ = _one_arm(robot, dtype)
-    previous = os.environ.get("JAXARM_CACHE_DIR")
-    with tempfile.TemporaryDirectory() as cache:
-        os.environ["JAXARM_CACHE_DIR"] = cache
-        try:
-            start = time.perf_counter()
-            stepper = jaxarm.Simulator(robot, dt=1e-3).stepper(robot, state, backend="c")
-            build_s = time.perf_counter() - start
-        finally:
-            if previous is None:
-                del os.environ["JAXARM_CACHE_DIR"]
-            else:
-                os.environ["JAXARM_CACHE_DIR"] = previous
+    robot, state, tau = _one_arm(robot, dtype)
+    with tempfile.TemporaryDirectory() as cache, mock.patch.dict(os.environ, {"JAXARM_CACHE_DIR": cache}):
+        start = time.perf_counter()
+        stepper = jaxarm.Simulator(robot, dt=1e-3).stepper(robot, state, backend="c")
+        build_s = time.perf_counter() - start
     function, addresses = stepper._function, (stepper._robot_address, stepper._addresses[0], stepper._tau_address,
                                               stepper._addresses[1])
 
-    def call(stepper=stepper):  # the default keeps the stepper, whose buffers the addresses point into, alive
+    def program_call(stepper=stepper):  # the default keeps the stepper, whose buffers the addresses point into, alive
         function(1, *addresses)
-    return build_s, call
+    return build_s, _stepper_loop_call(stepper, np.asarray(tau)), program_call
 
 
 def trivial_call():
@@ -383,9 +377,9 @@ def _main(argv=None):
             for d in args.dtypes:
                 calls[f"Simulator.step {name} {d}"] = step_call(robot, jnp.dtype(d))
                 calls[f"Stepper.step + q {name} {d}"] = stepper_call(robot, jnp.dtype(d))
-                calls[f"Stepper.step + q, backend='c' {name} {d}"] = stepper_call(robot, jnp.dtype(d), "c")
-                build_s, calls[f"the C program alone (one ctypes call) {name} {d}"] = c_stepper_build_and_program(
-                    robot, jnp.dtype(d))
+                build_s, stepper_c, program_c = c_stepper_calls(robot, jnp.dtype(d))
+                calls[f"Stepper.step + q, backend='c' {name} {d}"] = stepper_c
+                calls[f"the C program alone (one ctypes call) {name} {d}"] = program_c
                 c_builds[f"{name} {d}"] = round(build_s, 2)
             calls[f"mujoco mj_step {name}"] = mj_step_call(robot)
         lat = _interleaved_medians(calls)

@@ -68,9 +68,12 @@ def pytest_collection_modifyitems(config, items):
 # the suite builds its own, in a directory of this run (each xdist worker its own), so that every run
 # pays and checks the build.
 if "JAXARM_CACHE_DIR" not in os.environ:
+    import atexit
+    import shutil
     import tempfile
 
     os.environ["JAXARM_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxarm-test-cache-")
+    atexit.register(shutil.rmtree, os.environ["JAXARM_CACHE_DIR"], ignore_errors=True)
 
 import jax
 
