@@ -235,24 +235,3 @@ def test_importing_every_module_leaves_jax_config_unchanged():
                 "jaxarm.sysid.estimators"}
     assert expected <= set(result["modules"]), sorted(expected - set(result["modules"]))
     assert result["changed"] == {}, result["changed"]
-
-
-def test_sysid_run_computes_in_float64_and_restores_x64(tmp_path):
-    """``jaxarm.sysid.cli.run`` on the tiny planar2 config of test_sysid_cli, called with x64 off:
-    exact-data OLS recovers the parameters to float64 accuracy, and x64 is still off after."""
-    import jax
-
-    from jaxarm.sysid.cli import run
-
-    config = {
-        "robot": "planar2", "seed": 0, "output": str(tmp_path / "run"),
-        "excitation": {"harmonics": 3, "period": 5.0},
-        "data": {"duration": 5.0, "rate": 40.0, "derivatives": "exact"},
-        "heldout": {"duration": 2.0, "start": 1.1},
-        "estimator": "ols", "fit": {"steps": 100},
-        "free_simulation": {"enabled": False},
-    }
-    with jax.enable_x64(False):
-        metrics = run(config, progress=False)
-        assert not jax.config.jax_enable_x64
-    assert metrics["max_rel_err_ls"] < 1e-6  # float32 least squares would not get there

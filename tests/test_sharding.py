@@ -1,7 +1,8 @@
 """Sharded == unsharded: a batch split over 2 (forced host) CPU devices gives the same rollout,
-in the (B, T) layout of ``batched_rollout``, and a second call does not recompile.
+in the (B, T) layout of ``batched_rollout``, and a second call does not recompile. In the extended
+tier, also per-arm robots and a specialised simulator, sharded.
 
-XLA's device count is fixed when JAX starts, so the check runs in a fresh subprocess with
+XLA's device count is fixed when JAX starts, so the checks run in a fresh subprocess with
 ``XLA_FLAGS=--xla_force_host_platform_device_count=2``.
 """
 
@@ -10,7 +11,9 @@ import subprocess
 import sys
 import textwrap
 
-SCRIPT = textwrap.dedent("""
+import pytest
+
+SETUP = textwrap.dedent("""
     import jax
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
@@ -25,7 +28,9 @@ SCRIPT = textwrap.dedent("""
     states = sim.init_state(robot, q0)
     taus = jnp.asarray(np.random.default_rng(0).normal(size=(steps, batch, 4)))
     mesh = sharding.batch_mesh()
+""")
 
+SHARDED_EQUALS_SINGLE_DEVICE = textwrap.dedent("""
     final, traj = sharding.sharded_rollout(robot, states, taus, 1e-3, mesh)
     assert traj.q.shape == (batch, steps, 4), traj.q.shape  # (B, T, n) like batched_rollout
     assert len(final.q.sharding.device_set) == 2, final.q.sharding
@@ -42,6 +47,18 @@ SCRIPT = textwrap.dedent("""
     sharding.sharded_rollout(robot.replace(mass=robot.mass * 1.2), states, 0.5 * taus, 1e-3, mesh)
     assert simulator_module._rollout_fast_math._cache_size() == compiled, "second sharded call recompiled"
 
+    try:
+        sharding.shard_batch(sim.init_state(robot, q0[:3]), mesh)
+    except ValueError as error:
+        assert "multiple of 2" in str(error), error
+    else:
+        raise AssertionError("an odd batch must be refused")
+""")
+
+# each ~3 s of compiling (the sharded program and its single-device reference)
+PER_ARM_ROBOTS_AND_SPECIALISED = textwrap.dedent("""
+    final, _ = sim.batched_rollout(robot, states, taus, 1e-3, keep_trajectory=False)  # one robot, one device
+
     # per-arm robots (different masses) sharded with their states
     robots = jax.vmap(lambda s: robot.replace(mass=robot.mass * s))(jnp.linspace(0.5, 2.0, batch))
     final_r, _ = sharding.sharded_rollout(robots, states, taus, 1e-3, mesh, per_arm_robot=True,
@@ -55,19 +72,21 @@ SCRIPT = textwrap.dedent("""
     final_s, _ = sharding.sharded_rollout(robot, states, taus, None, mesh, simulator=specialised,
                                           keep_trajectory=False)
     np.testing.assert_allclose(np.asarray(final_s.q), np.asarray(final.q), rtol=0, atol=1e-10)
-
-    try:
-        sharding.shard_batch(sim.init_state(robot, q0[:3]), mesh)
-    except ValueError as error:
-        assert "multiple of 2" in str(error), error
-    else:
-        raise AssertionError("an odd batch must be refused")
-    print("SHARDING_OK")
 """)
 
 
-def test_sharded_rollout_equals_single_device():
+def _run_on_two_devices(checks):
     flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2".strip()
     env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
-    result = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600)
+    script = SETUP + checks + 'print("SHARDING_OK")\n'
+    result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0 and "SHARDING_OK" in result.stdout, result.stdout + result.stderr
+
+
+def test_sharded_rollout_equals_single_device():
+    _run_on_two_devices(SHARDED_EQUALS_SINGLE_DEVICE)
+
+
+@pytest.mark.extended
+def test_per_arm_robots_and_a_specialised_simulator_shard():
+    _run_on_two_devices(PER_ARM_ROBOTS_AND_SPECIALISED)

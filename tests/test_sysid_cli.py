@@ -21,15 +21,20 @@ def _samples_in_report(report):
     return [tuple(map(int, m)) for m in re.findall(r"(\d+) samples logged, (\d+) used", report)]
 
 
-def test_cli_writes_run_folder_and_loadable_model(tmp_path):
-    config = {
-        "robot": "planar2", "seed": 0, "output": str(tmp_path / "run"),
+def _tiny_planar2(output):
+    """planar2, exact derivatives, OLS: the smallest complete run."""
+    return {
+        "robot": "planar2", "seed": 0, "output": str(output),
         "excitation": {"harmonics": 3, "period": 5.0},
         "data": {"duration": 5.0, "rate": 40.0, "derivatives": "exact"},
         "heldout": {"duration": 2.0, "start": 1.1},
         "estimator": "ols", "fit": {"steps": 100},
         "free_simulation": {"enabled": False},
     }
+
+
+def test_cli_writes_run_folder_and_loadable_model(tmp_path):
+    config = _tiny_planar2(tmp_path / "run")
     path = tmp_path / "planar2.yaml"
     path.write_text(yaml.safe_dump(config))
     assert main([str(path), "--no-progress"]) == 0
@@ -60,6 +65,18 @@ def test_cli_writes_run_folder_and_loadable_model(tmp_path):
     truth = jaxarm.load_robot("planar2")
     np.testing.assert_allclose(np.asarray(identified.dh_a), np.asarray(truth.dh_a))
     assert identified.dof == truth.dof and identified.joint_types == truth.joint_types
+
+
+def test_sysid_run_computes_in_float64_and_restores_x64(tmp_path):
+    """``jaxarm.sysid.cli.run`` called with x64 off (as from a float32 session) on the tiny config
+    above: exact-data OLS recovers the parameters to float64 accuracy, and x64 is still off after.
+    (Next to the test above, whose compiled float64 programs it reuses: the same config.)"""
+    from jaxarm.sysid.cli import run
+
+    with jax.enable_x64(False):
+        metrics = run(_tiny_planar2(tmp_path / "run"), progress=False)
+        assert not jax.config.jax_enable_x64
+    assert metrics["max_rel_err_ls"] < 1e-6  # float32 least squares would not get there
 
 
 def test_cli_coverage_and_filter_bias(tmp_path):
