@@ -115,13 +115,17 @@ def levenberg_marquardt(residuals, x, steps, tol, desc, progress, jacobian=None,
         new, old = loss(trial), jnp.sum(r**2)
         better = jnp.isfinite(new) & (new < old)
         return (jnp.where(better, trial, x_), jnp.where(better, jnp.maximum(mu / 3.0, 1e-12), mu * 10.0),
-                jnp.where(better, new, old), better)
+                jnp.where(better, new, old), better, old)
 
     mu = jnp.asarray(1e-3, dtype=x.dtype)
-    history, stalls, criterion = [float(loss(x))], 0, None
+    # The starting loss comes from the first step's program: evaluated on its own (eagerly, op by
+    # op, or as a second program) it costs as much as tracing the residuals again.
+    history = None if steps > 0 else [float(jax.jit(loss)(x))]
+    stalls, criterion = 0, None
     bar = tqdm(range(steps), desc=desc, disable=not progress)
     for _ in bar:
-        x, mu, value, better = lm_step(x, mu)
+        x, mu, value, better, start = lm_step(x, mu)
+        history = history or [float(start)]
         stalls, criterion = _record(history, value, bool(better), stalls, tol, atol, atol_text, bar)
         if criterion:
             break
@@ -172,9 +176,11 @@ def whitened_lbfgs(residuals, x, steps, tol, refresh, desc, progress, floor: flo
         updates, state = opt.update(grad, state, z, value=value, grad=grad,
                                     value_fn=lambda z_: loss_z(z_, x0, P))
         # The zoom line search leaves the loss at the new point in the state.
-        return optax.apply_updates(z, updates), state, optax.tree_utils.tree_get(state, "value")
+        return optax.apply_updates(z, updates), state, optax.tree_utils.tree_get(state, "value"), value
 
-    history, stalls, criterion = [float(loss(x))], 0, None
+    # The starting loss from the first update (as in levenberg_marquardt above).
+    history = None if steps > 0 else [float(jax.jit(loss)(x))]
+    stalls, criterion = 0, None
     bar = tqdm(range(steps), desc=desc, disable=not progress)
     z = state = P = None
     for k in bar:
@@ -183,7 +189,8 @@ def whitened_lbfgs(residuals, x, steps, tol, refresh, desc, progress, floor: flo
             P = whitening(x)
             z = jnp.zeros_like(x)
             state = opt.init(z)
-        z, state, value = update(z, state, x, P)
+        z, state, value, start = update(z, state, x, P)
+        history = history or [float(start)]
         stalls, criterion = _record(history, value, True, stalls, tol, atol, atol_text, bar)
         if criterion:
             break
