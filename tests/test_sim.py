@@ -209,9 +209,6 @@ def test_batched_rollout_equals_vmapped_rollout(rrpr):
     np.testing.assert_array_equal(final.diverged, [False, True, False, False, False])  # the NaN torque
     chex.assert_trees_all_close(final, expected_final, rtol=1e-10, atol=1e-10)
     chex.assert_trees_all_close(trajectory, expected, rtol=1e-10, atol=1e-10)
-    final_only, nothing = sim.batched_rollout(rrpr, states, taus, 2e-3, keep_trajectory=False)
-    assert nothing is None
-    chex.assert_trees_all_close(final_only, expected_final, rtol=1e-10, atol=1e-10)
     with pytest.raises(ValueError, match=r"taus has shape \(12, 4, 4\); expected \(T, 5, 4\)"):
         sim.batched_rollout(rrpr, states, taus[:, :4], 2e-3)
     with pytest.raises(ValueError, match="integrator='euler'"):
@@ -221,8 +218,14 @@ def test_batched_rollout_equals_vmapped_rollout(rrpr):
 @pytest.mark.extended
 def test_batched_rollout_with_per_arm_robots_and_rk4_equals_vmapped_rollout(rrpr):
     """The same with one robot per arm (robot_axis=0), and RK4 with sub-steps (the row path's stage
-    and sub-step scans) with one shared robot."""
+    and sub-step scans) with one shared robot; keep_trajectory=False (a program of its own) gives the
+    same final state (the default suite checks it through jaxarm.Simulator, tests/test_simulator.py)."""
     states, taus = _batched_case(rrpr)
+    expected_final, _ = jax.jit(jax.vmap(
+        lambda s, u: sim.rollout(rrpr, s, u, 2e-3, dynamics="reference"), in_axes=(0, 1)))(states, taus)
+    final_only, nothing = sim.batched_rollout(rrpr, states, taus, 2e-3, keep_trajectory=False)
+    assert nothing is None
+    chex.assert_trees_all_close(final_only, expected_final, rtol=1e-10, atol=1e-10)
     robots = jax.vmap(lambda s: rrpr.replace(mass=rrpr.mass * s))(jnp.linspace(0.5, 2.0, states.q.shape[0]))
     expected_final, expected = jax.jit(jax.vmap(
         lambda r, s, u: sim.rollout(r, s, u, 2e-3, dynamics="reference"), in_axes=(0, 0, 1)))(robots, states, taus)
