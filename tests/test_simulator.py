@@ -5,6 +5,7 @@ bias is tied to the Christoffel form in tests/test_fast_paths.py) stepped by ``v
 central finite differences for gradients, and JAX's own trace counter for recompiles.
 """
 
+import functools
 import warnings
 
 import chex
@@ -32,9 +33,15 @@ def case(rrpr):
     return sim.init_state(rrpr, q0, qd0), taus
 
 
+@functools.lru_cache(maxsize=None)
+def _reference_program(robot_axis, options):
+    """One compiled reference rollout per (robot_axis, options), shared by the tests that compare with it."""
+    return jax.jit(jax.vmap(lambda r, s, u: sim.rollout(r, s, u, DT, dynamics="reference", **dict(options)),
+                            in_axes=(robot_axis, 0, 1)))
+
+
 def _reference(robot, states, taus, robot_axis=None, **options):
-    return jax.jit(jax.vmap(lambda r, s, u: sim.rollout(r, s, u, DT, dynamics="reference", **options),
-                            in_axes=(robot_axis, 0, 1)))(robot, states, taus)
+    return _reference_program(robot_axis, tuple(sorted(options.items())))(robot, states, taus)
 
 
 def test_structure_records_the_folded_entries(rrpr):
