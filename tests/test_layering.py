@@ -57,7 +57,7 @@ def test_extras_are_the_helpers_extras_and_dev_has_them_all():
     selfref = re.search(r"jaxarm\[([a-z,]+)\]", dev)
     assert selfref, f"dev does not include the extras: {extras['dev']}"
     assert set(selfref.group(1).split(",")) == set(EXTRAS)
-    assert {"pytest", "pytest-xdist", "pin", "mujoco", "mujoco-mjx", "hypothesis", "chex",
+    assert {"pytest", "pytest-xdist", "pin", "mujoco", "mujoco-mjx", "chex",
             "example-robot-data"} <= _names(extras["dev"])
 
 

@@ -7,11 +7,9 @@ import json
 
 import pytest
 
-pytest.importorskip("sbx", reason="the SBX backend needs sbx-rl (pip install sbx-rl)")
-
-from jaxarm.envs import register_envs  # noqa: E402
-from jaxarm.train.config import load_config  # noqa: E402
-from jaxarm.train.evaluate import evaluate, random_policy  # noqa: E402
+from jaxarm.envs import register_envs
+from jaxarm.train.config import load_config
+from jaxarm.train.evaluate import evaluate, random_policy
 
 register_envs()
 
@@ -34,6 +32,9 @@ progress_bar: false
 
 @pytest.mark.extended  # ~25 s; the SB3 SAC smoke test (test_training.py) runs by default, this in CI
 def test_sbx_sac_learns_on_jaxvecenv(tmp_path):
+    # Imported here, not at collection: sbx (with flax) takes ~3 s to import, which every xdist
+    # worker would pay for a test that only the extended tier runs.
+    pytest.importorskip("sbx", reason="the SBX backend needs sbx-rl (pip install sbx-rl)")
     from jaxarm.train.run import load_policy, train
 
     path = tmp_path / "tiny.yaml"
