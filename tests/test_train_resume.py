@@ -9,7 +9,9 @@ schedule (a 6000-step run killed at its 5000-step checkpoint ended at 7000).
 
 from __future__ import annotations
 
+import gc
 import json
+import warnings
 
 import pytest
 
@@ -83,6 +85,11 @@ def test_resume_after_kill_stops_at_total_timesteps(tmp_path, monkeypatch, name)
     with pytest.raises(Killed):
         train(config, verbose=False)
     monkeypatch.setattr(RunFolder, "write_progress", original)
+    # The killed run closed its env (SB3's VecMonitor CSV): nothing left open for the collector to find.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ResourceWarning)
+        gc.collect()
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)], [str(w.message) for w in caught]
     run = tmp_path / "run"
     killed_at = json.loads((run / "progress.json").read_text())["num_timesteps"]
     assert 0 < killed_at < config["total_timesteps"]

@@ -146,26 +146,29 @@ def train(folder) -> None:
         # fight the simulator's for the CPU (measured: 2 threads ran PPO 2.7x slower on 2 busy cores).
         torch.set_num_threads(int(config["torch_threads"]))
     env = _make_env(config, run_dir, folder.segment)
-    Algo = algo_class(config["algo"])
-    device = {} if sbx_algo else {"device": "cpu"}
-    ckpt = run_dir / "checkpoint.zip"
-    if folder.resumed:
-        model = Algo.load(str(ckpt), env=env, tensorboard_log=str(run_dir / "tb"), **device)
-        if (run_dir / "replay_buffer.pkl").exists():
-            model.load_replay_buffer(run_dir / "replay_buffer.pkl")
-    else:
-        model = Algo(config["policy"], env, seed=int(config["seed"]), verbose=0,
-                     tensorboard_log=str(run_dir / "tb"), **device, **_algo_kwargs(config, env))
-    callback = _callback(folder)
-    remaining = int(config["total_timesteps"]) - int(folder.progress["num_timesteps"])
-    if remaining > 0:
-        model.learn(remaining, callback=callback, progress_bar=bool(config["progress_bar"]),
-                    reset_num_timesteps=not folder.resumed, tb_log_name="tb")
-    if getattr(callback, "model", None) is None:  # nothing was left to learn (killed after the last checkpoint)
-        callback.init_callback(model)
-    if not folder.evals or folder.evals[-1]["timesteps"] != model.num_timesteps:
-        callback.evaluate()  # an evaluation at the final step, so best_model exists
-    callback.checkpoint()
-    _atomic_save_model(model, run_dir / "final_model.zip")
-    folder.write_progress(int(model.num_timesteps))
-    env.close()
+    # closed however training ends (an error, Ctrl-C, a kill test): VecMonitor flushes and closes its CSV
+    try:
+        Algo = algo_class(config["algo"])
+        device = {} if sbx_algo else {"device": "cpu"}
+        ckpt = run_dir / "checkpoint.zip"
+        if folder.resumed:
+            model = Algo.load(str(ckpt), env=env, tensorboard_log=str(run_dir / "tb"), **device)
+            if (run_dir / "replay_buffer.pkl").exists():
+                model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+        else:
+            model = Algo(config["policy"], env, seed=int(config["seed"]), verbose=0,
+                         tensorboard_log=str(run_dir / "tb"), **device, **_algo_kwargs(config, env))
+        callback = _callback(folder)
+        remaining = int(config["total_timesteps"]) - int(folder.progress["num_timesteps"])
+        if remaining > 0:
+            model.learn(remaining, callback=callback, progress_bar=bool(config["progress_bar"]),
+                        reset_num_timesteps=not folder.resumed, tb_log_name="tb")
+        if getattr(callback, "model", None) is None:  # nothing was left to learn (killed after the last checkpoint)
+            callback.init_callback(model)
+        if not folder.evals or folder.evals[-1]["timesteps"] != model.num_timesteps:
+            callback.evaluate()  # an evaluation at the final step, so best_model exists
+        callback.checkpoint()
+        _atomic_save_model(model, run_dir / "final_model.zip")
+        folder.write_progress(int(model.num_timesteps))
+    finally:
+        env.close()
