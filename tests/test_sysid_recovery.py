@@ -192,8 +192,11 @@ def test_simulation_error_fit_recovers_mass_and_friction():
     smooth = with_derivatives(data, 21, 3, filter_torque=False, trim=False)
     init = true.replace(mass=true.mass.at[1].multiply(1.3), viscous=true.viscous * 0.7, coulomb=true.coulomb * 1.3)
     free = [("mass", 1), ("viscous", 0), ("viscous", 1), ("coulomb", 0), ("coulomb", 1)]
-    fit = fit_simulation_error(init, data.t, data.q, data.tau, free, window=25, steps=40, position_noise=1e-3,
-                               qd_init=smooth.qd, **kw)
+    # At 100 Hz the default joint-limit spring-damper is unstable under semi-implicit Euler, and the
+    # simulator says so; the excitation uses at most 70 % of each joint's range (fit_to_limits, margin=0.3).
+    with pytest.warns(jaxarm.StiffLimitWarning, match="semi_implicit_euler with step dt/substeps=0.01 s"):
+        fit = fit_simulation_error(init, data.t, data.q, data.tau, free, window=25, steps=40, position_noise=1e-3,
+                                   qd_init=smooth.qd, **kw)
     np.testing.assert_allclose(float(fit.robot.mass[1]), 1.0, rtol=0.02)
     np.testing.assert_allclose(np.asarray(fit.robot.viscous), [0.5, 0.3], rtol=0.1)
     np.testing.assert_allclose(np.asarray(fit.robot.coulomb), [0.3, 0.2], rtol=0.1)
@@ -211,8 +214,10 @@ def test_shooting_jacobian_matches_jacfwd():
         true, t, q, tau, [("mass", 1), ("coulomb", 0)], window=12, position_noise=1e-3,
         continuity_weight=2.0, qd_init=None, velocity_unit=0.01, integrator="semi_implicit_euler", substeps=1)
     x = x0 + 0.1 * jnp.sin(jnp.arange(x0.shape[0], dtype=x0.dtype))
-    expected = np.asarray(jax.jit(jax.jacfwd(residuals))(x))
-    np.testing.assert_allclose(np.asarray(jax.jit(jacobian)(x)), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    with pytest.warns(jaxarm.StiffLimitWarning):  # 100 Hz Euler steps, as in the test above
+        expected = np.asarray(jax.jit(jax.jacfwd(residuals))(x))
+        computed = np.asarray(jax.jit(jacobian)(x))
+    np.testing.assert_allclose(computed, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
 
 
 @pytest.mark.slow
@@ -229,8 +234,11 @@ def test_simulation_error_fit_on_rrpr():
     smooth = with_derivatives(data, 21, 3, filter_torque=False, trim=False)
     free = [("mass", 2)] + [("viscous", j) for j in range(4)] + [("coulomb", j) for j in range(4)]
     init = true.replace(mass=true.mass.at[2].multiply(1.3), viscous=true.viscous * 0.7, coulomb=true.coulomb * 1.3)
-    fit = fit_simulation_error(init, data.t, data.q, data.tau, free, window=25, steps=40, position_noise=1e-3,
-                               qd_init=smooth.qd, **kw)
+    # At 100 Hz the default joint-limit spring-damper is unstable under semi-implicit Euler, and the
+    # simulator says so; the excitation uses at most 70 % of each joint's range (fit_to_limits, margin=0.3).
+    with pytest.warns(jaxarm.StiffLimitWarning, match="semi_implicit_euler with step dt/substeps=0.01 s"):
+        fit = fit_simulation_error(init, data.t, data.q, data.tau, free, window=25, steps=40, position_noise=1e-3,
+                                   qd_init=smooth.qd, **kw)
     np.testing.assert_allclose(float(fit.robot.mass[2]), float(true.mass[2]), rtol=0.01)
     np.testing.assert_allclose(np.asarray(fit.robot.viscous), np.asarray(true.viscous), rtol=0.1)
     np.testing.assert_allclose(np.asarray(fit.robot.coulomb), np.asarray(true.coulomb), rtol=0.1)
