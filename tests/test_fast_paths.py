@@ -21,9 +21,10 @@ from tiers import tiered
 
 FAST_TOL = 1e-10  # float64, absolute, on D [kg m^2], C qd, g [N m]
 # The 6-DOF models take ~1 min each to compile both paths on 2 cores: opt-in (-m slow). rrpr_seed
-# (rrpr with the seed's link-3 inertia axis) with -m extended.
-MODELS = tiered(("rrpr", "rrpr_seed", "planar2", "puma560", "stanford"), ("rrpr", "planar2"), rest=pytest.mark.slow,
-                marks={"rrpr_seed": pytest.mark.extended})
+# (rrpr with the seed's link-3 inertia axis) and planar2 (2R; rrpr has R and P joints and a
+# telescoping link) with -m extended.
+MODELS = tiered(("rrpr", "rrpr_seed", "planar2", "puma560", "stanford"), ("rrpr",), rest=pytest.mark.slow,
+                marks={"rrpr_seed": pytest.mark.extended, "planar2": pytest.mark.extended})
 
 
 def _load(name):

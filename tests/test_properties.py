@@ -27,14 +27,18 @@ def _physical_params():
 
     Compiling D, C, D_dot and forward dynamics of a 6-DOF arm costs ~10 s of CPU per model, so
     arms with more than 4 joints are opt-in (``-m slow``): tests/test_pinocchio.py already checks
-    their D, C, g against Pinocchio, which implies these properties. The ``xdist_group`` keeps a
-    model's tests on one worker under ``pytest -n 2 --dist loadgroup`` (one compilation).
+    their D, C, g against Pinocchio, which implies these properties. planar2 runs with -m extended:
+    rrpr (R and P joints, a telescoping link) is the default case, and tests/test_planar2.py checks
+    planar2's D, C, g against Spong's closed form. The ``xdist_group`` keeps a model's tests on one
+    worker under ``pytest -n 2 --dist loadgroup`` (one compilation).
     """
     params = []
     for name in sorted((set(jaxarm.list_robots()) - {"rrpr_seed"}) | set(_REQUIRED)):
         marks = [pytest.mark.xdist_group(f"properties-{name}")]
         if jaxarm.load_robot(name, check_mass_matrix=False).dof > 4:
             marks.append(pytest.mark.slow)
+        elif name == "planar2":
+            marks.append(pytest.mark.extended)
         params.append(pytest.param(name, marks=marks, id=name))
     return params
 

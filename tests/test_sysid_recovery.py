@@ -144,7 +144,9 @@ def _loss_lower_bound(W, y, weights, dof):
     return np.sum((R @ x - c) ** 2) / np.sum((w * y) ** 2)
 
 
-@pytest.mark.parametrize("solver", ["lm", pytest.param("lbfgs", marks=pytest.mark.extended), "optimistix_lm"])
+# Our LM by default; the whitened L-BFGS and optimistix's LM (the comparison of docs/sysid.md) with -m extended.
+@pytest.mark.parametrize("solver", ["lm", pytest.param("lbfgs", marks=pytest.mark.extended),
+                                    pytest.param("optimistix_lm", marks=pytest.mark.extended)])
 def test_consistent_fit_is_physical_and_as_accurate_as_least_squares(noisy_rrpr, solver):
     if solver == "optimistix_lm":
         pytest.importorskip("optimistix")
