@@ -34,8 +34,6 @@ $(RL): pyproject.toml $(BASE)
 # `make test` in a fresh clone, 2026-12-18: 6 min 27 s without, 5 min 24 s with, user CPU 11:56 -> 9:53).
 # So the venv is byte-compiled once, on both cores (~35 s). Its exit status is ignored: a file that does
 # not compile (torch ships a Python 3.12-only test helper) would fail at import as it does without it.
-# `make test` byte-compiles this checkout's own code too (jaxarm/, envs/, train/, tests/: the editable
-# install imports them from here); Python recompiles any file edited since, from its timestamp.
 $(STAMP): pyproject.toml $(BASE)
 	$(BIN)/pip install -q --no-compile -e ".[dev]"
 	$(BIN)/python -m compileall -q -j 2 $$($(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])") > /dev/null || true
@@ -47,6 +45,8 @@ venv: $(STAMP)
 demo: $(RL)
 	$(BIN)/python -m jaxarm.train configs/quick.yaml run_dir=runs/quick-$(shell date +%Y%m%d-%H%M%S)
 
+# `make test` byte-compiles this checkout's own code too (the editable install imports it from here),
+# each run: Python recompiles a file edited since from its timestamp, and unchanged files cost nothing.
 test: $(STAMP)
 	$(BIN)/python -m compileall -q -j 2 jaxarm envs train tests scripts > /dev/null || true
 	$(BIN)/python -m pytest -n 2 --dist loadscope --no-loadscope-reorder -q

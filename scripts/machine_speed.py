@@ -6,7 +6,7 @@ Most of the default suite's time is XLA compiling (docs/testing.md), and on the 
 that speed drifts by up to 2x between hours (other tenants). This script compiles the same three
 programs the suite is made of -- a reverse-mode gradient through a 50-step reference rollout (rrpr),
 the Panda's batched forward dynamics, and a Simulator rollout -- under the suite's XLA flags
-(``jaxarm._xla.ONE_OFF``, as ``tests/conftest.py`` sets them) and prints the seconds XLA took, the
+(``jaxarm._xla.TEST_SUITE_FLAGS``, as ``tests/conftest.py`` sets them) and prints the seconds XLA took, the
 best of three rounds. ``.ci/run`` prints it before and after ``make test``; docs/testing.md pairs
 suite times with it.
 """
@@ -23,11 +23,7 @@ from pathlib import Path
 _spec = importlib.util.spec_from_file_location("_jaxarm_xla", Path(__file__).resolve().parents[1] / "jaxarm" / "_xla.py")
 _xla = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_xla)
-ONE_OFF = _xla.ONE_OFF
-
-os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""),
-                                    *(f"--{k}={str(v).lower()}" for k, v in ONE_OFF.items()),
-                                    "--xla_cpu_multi_thread_eigen=false"]).strip()
+os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_xla.TEST_SUITE_FLAGS}".strip()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

@@ -33,16 +33,12 @@ import pytest
 # with 2 xdist workers on 2 cores there is no idle core to hand off to anyway). The benchmarks, which
 # time speed, never run under these flags. Set before jax starts its backend (on first use);
 # subprocesses started by the tests inherit them. Flags the user set come first.
-# The compile-speed options are jaxarm._xla.ONE_OFF's (one definition), written as flags here. The
+# The flags are jaxarm._xla.TEST_SUITE_FLAGS (one definition, also used by scripts/machine_speed.py). The
 # file is loaded on its own: importing the jaxarm package could start jax's backend before XLA_FLAGS.
 _spec = importlib.util.spec_from_file_location("_jaxarm_xla", pathlib.Path(__file__).parents[1] / "jaxarm" / "_xla.py")
 _xla = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_xla)
-ONE_OFF = _xla.ONE_OFF
-
-_TEST_XLA_FLAGS = " ".join(f"--{name}={str(value).lower()}" for name, value in
-                           {**ONE_OFF, "xla_cpu_multi_thread_eigen": False}.items())
-os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_TEST_XLA_FLAGS}".strip()
+os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_xla.TEST_SUITE_FLAGS}".strip()
 
 # `make test` hands whole modules to the two xdist workers (--dist loadscope: a module's cached
 # fixtures and compiled programs are built once, not once per worker) in collection order
