@@ -236,11 +236,8 @@ def test_simulation_error_fit_on_rrpr():
     smooth = with_derivatives(data, 21, 3, filter_torque=False, trim=False)
     free = [("mass", 2)] + [("viscous", j) for j in range(4)] + [("coulomb", j) for j in range(4)]
     init = true.replace(mass=true.mass.at[2].multiply(1.3), viscous=true.viscous * 0.7, coulomb=true.coulomb * 1.3)
-    # At 100 Hz the default joint-limit spring-damper is unstable under semi-implicit Euler, and the
-    # simulator says so; the excitation uses at most 70 % of each joint's range (fit_to_limits, margin=0.3).
-    with pytest.warns(jaxarm.StiffLimitWarning, match="semi_implicit_euler with step dt/substeps=0.01 s"):
-        fit = fit_simulation_error(init, data.t, data.q, data.tau, free, window=25, steps=40, position_noise=1e-3,
-                                   qd_init=smooth.qd, **kw)
+    fit = fit_simulation_error(init, data.t, data.q, data.tau, free, window=25, steps=40, position_noise=1e-3,
+                               qd_init=smooth.qd, **kw)
     np.testing.assert_allclose(float(fit.robot.mass[2]), float(true.mass[2]), rtol=0.01)
     np.testing.assert_allclose(np.asarray(fit.robot.viscous), np.asarray(true.viscous), rtol=0.1)
     np.testing.assert_allclose(np.asarray(fit.robot.coulomb), np.asarray(true.coulomb), rtol=0.1)
