@@ -177,6 +177,10 @@ class Simulator:
         return dict(structure=self.structure, integrator=self.integrator, substeps=self.substeps,
                     dynamics=self.dynamics, formulation=self._formulation, **options)
 
+    def _one_step_static(self) -> tuple:
+        """``_static`` of the packed one-step programs, as sorted (name, value) pairs (hashable)."""
+        return tuple(sorted(self._static(robot_axis=None, keep_trajectory=False, check=False, one_step=True).items()))
+
     def step(self, robot: Robot, states: SimState, tau: jax.Array, dt: float | None = None, *,
              robot_axis: int | None = None) -> SimState:
         """One step of a batch: ``states`` (B, n), ``tau`` (B, n) -> the next states (one jitted call).
@@ -231,9 +235,7 @@ class Simulator:
         key = (treedef, shapes)
         program = self._packed_steps.get(key)
         if program is None:
-            static = self._static(robot_axis=None, keep_trajectory=False, check=False, one_step=True)
-            program = jax.jit(functools.partial(_step_unpacking, treedef=treedef, shapes=shapes, static=static),
-                              compiler_options=FAST_MATH)
+            program = _packed_step_program("step", treedef, shapes, self._one_step_static())
             self._packed_steps[key] = program
         q, qd, t, diverged = program(buffer, states.q, states.qd, states.t, states.diverged, tau)
         return SimState(q=q, qd=qd, t=t, diverged=diverged)
@@ -245,9 +247,7 @@ class Simulator:
         key = ("stepper", treedef, shapes)
         program = self._packed_steps.get(key)
         if program is None:
-            static = self._static(robot_axis=None, keep_trajectory=False, check=False, one_step=True)
-            program = jax.jit(functools.partial(_step_state_buffer, n=self.structure.dof, treedef=treedef,
-                                                shapes=shapes, static=static), compiler_options=FAST_MATH)
+            program = _packed_step_program("stepper", treedef, shapes, self._one_step_static())
             self._packed_steps[key] = program
         return program
 
@@ -283,6 +283,22 @@ _Tracer = jax.core.Tracer  # looked up once: _any_tracer runs on Simulator.step'
 
 def _any_tracer(*trees) -> bool:
     return any(isinstance(x, _Tracer) for x in jax.tree.leaves(trees))
+
+
+# Shared by every Simulator: a new simulator of the same structure and options (one per episode, or
+# the same arm built twice) reuses the compiled step instead of compiling it again. Each simulator
+# keeps its own dict in front of this cache, so a call from Python hashes nothing large.
+@functools.lru_cache(maxsize=128)
+def _packed_step_program(kind: str, treedef, shapes, static: tuple):
+    """The jitted one-step program of the packed path: ``kind="step"`` is ``_step_unpacking`` (for
+    ``Simulator.step``), ``"stepper"`` is ``_step_state_buffer`` (for ``Simulator.stepper``)."""
+    static = dict(static)
+    if kind == "step":
+        function = functools.partial(_step_unpacking, treedef=treedef, shapes=shapes, static=static)
+    else:
+        function = functools.partial(_step_state_buffer, n=static["structure"].dof, treedef=treedef,
+                                     shapes=shapes, static=static)
+    return jax.jit(function, compiler_options=FAST_MATH)
 
 
 def _step_unpacking(buffer, q, qd, t, diverged, tau, *, treedef, shapes, static):

@@ -189,6 +189,27 @@ def test_step_from_python_reads_the_robot_it_is_given(rrpr, case):
         simulator.step(heavier, states, taus[0, :, :3])
 
 
+def test_a_new_simulator_of_the_same_arm_reuses_the_compiled_step(rrpr, case, caplog):
+    """A simulator built again (one per episode, the same arm loaded twice) steps from Python without
+    compiling its one-step programs again; other options (an integrator) get their own."""
+    import logging
+
+    states, taus = case
+    first = jaxarm.Simulator(rrpr, dt=DT)
+    expected = first.step(rrpr, states, taus[0])
+    first.stepper(rrpr, states).step(taus[0])
+    again = jaxarm.Simulator(jaxarm.load_robot("rrpr"), dt=DT)
+    with jax.log_compiles(True), caplog.at_level(logging.DEBUG, logger="jax"):
+        chex.assert_trees_all_close(again.step(rrpr, states, taus[0]), expected, rtol=0, atol=0)
+        stepper = again.stepper(rrpr, states)
+        stepper.step(taus[0])
+    compiles = [r.getMessage() for r in caplog.records if "XLA compilation of jit(" in r.getMessage()]
+    assert not [m for m in compiles if "_step_unpacking" in m or "_step_state_buffer" in m], compiles
+    np.testing.assert_allclose(stepper.q, expected.q, rtol=0, atol=STATE_TOL)
+    other = jaxarm.Simulator(rrpr, dt=DT, integrator="rk4")
+    assert other._stepper_program(*stepper._layout) is not again._stepper_program(*stepper._layout)
+
+
 def _grad_case(rrpr):
     n = rrpr.dof  # smooth dynamics: viscous friction only, no limits (docs/simulator.md)
     robot = rrpr.replace(coulomb=jnp.zeros(n)).without_limits()

@@ -30,9 +30,13 @@ def case(rrpr):
     return sim.init_state(rrpr, q0, qd0), taus
 
 
+@jax.jit  # one program for every call of the same shapes: new values (the heavier arm, dt) reuse it
+def _reference_program(robot, states, taus, dt):
+    return jax.vmap(lambda s, u: sim.rollout(robot, s, u, dt, dynamics="reference"), in_axes=(0, 1))(states, taus)
+
+
 def _reference(robot, states, taus, dt=DT):
-    return jax.vmap(lambda s, u: sim.rollout(robot, s, u, dt, dynamics="reference"), in_axes=(0, 1))(
-        states, jnp.asarray(taus))
+    return _reference_program(robot, states, jnp.asarray(taus), dt)
 
 
 def _assert_state(stepper, expected, atol):
