@@ -7,6 +7,7 @@ rank promotion) is not loaded and ``sys.modules`` starts empty. The fresh-venv i
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -90,6 +91,22 @@ def test_scripts_run_from_the_repository_root():
                           cwd=ROOT, timeout=240)
     assert look.returncode == 0, look.stderr
     assert "D(q) =" in look.stdout and "singular joints (1-based): [4]" in look.stdout, look.stdout
+
+
+@pytest.mark.extended  # tooling: the single-arm benchmark's own run, tiny (planar2, 50 steps), in CI's extended tier
+def test_single_arm_benchmark_runs_and_its_calls_agree(tmp_path):
+    env = dict(os.environ, JAX_ENABLE_X64="0")  # the benchmark times float32 and refuses x64
+    run = subprocess.run([sys.executable, "bench/single_arm.py", "--models", "planar2", "--steps", "50",
+                          "--repeats", "1", "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT,
+                         timeout=240, env=env)
+    assert run.returncode == 0, run.stderr[-3000:]
+    import json
+
+    result = json.loads((tmp_path / "results.json").read_text())
+    assert [r["call"] for r in result["rows"]] == ["rollout (reference)", "rollout (fast)", "Simulator"]
+    assert all(r["steps_per_s"] > 0 and r["mujoco_steps_per_s"] > 0 and not r["diverged"] for r in result["rows"])
+    assert result["meta"]["final_q_spread"]["planar2"] < 1e-5  # float32 paths of one model, 50 steps
+    assert "| planar2 | rollout (fast) |" in (tmp_path / "table.md").read_text()
 
 
 # --- the optional-dependency helper ------------------------------------------------------------
