@@ -30,7 +30,7 @@ from typing import Callable
 import jax.numpy as jnp
 import numpy as np
 
-from jaxarm.sysid.estimators.ls import LeastSquaresResult, _joint_sigma
+from jaxarm.sysid.estimators.ls import LeastSquaresResult, _joint_sigma, _reweighted_fit
 
 __all__ = ["instrumental_variables", "IVFit", "idim_iv", "simulated_instruments", "full_from_base"]
 
@@ -73,20 +73,17 @@ def instrumental_variables(Wb, y, Zb, dof: int, weighted: bool = False, max_rewe
     Wb, y, Zb = (np.asarray(x, dtype=np.float64) for x in (Wb, y, Zb))
     if Zb.shape != Wb.shape:
         raise ValueError(f"instrumental_variables: instruments of shape {Zb.shape}; expected {Wb.shape} (as Wb)")
-    rows, b = Wb.shape
-    theta, inv = _iv_solve(Wb, Zb, y)
-    sigma = np.asarray(_joint_sigma(jnp.asarray(Wb), jnp.asarray(y), jnp.asarray(theta), dof))
-    if not weighted:
-        residual = y - Wb @ theta
-        cov = np.sum(residual**2) / (rows - b) * inv
-    else:
-        for _ in range(max_reweightings):
-            w = np.tile(1.0 / sigma, rows // dof)
-            theta, cov = _iv_solve(Wb * w[:, None], Zb * w[:, None], y * w)
-            previous = sigma
-            sigma = np.asarray(_joint_sigma(jnp.asarray(Wb), jnp.asarray(y), jnp.asarray(theta), dof))
-            if np.max(np.abs(sigma / previous - 1.0)) < tol:
-                break
+
+    def solve(row_weights):
+        if row_weights is None:
+            return _iv_solve(Wb, Zb, y)
+        w = np.asarray(row_weights, np.float64)[:, None]
+        return _iv_solve(Wb * w, Zb * w, y * w[:, 0])
+
+    def joint_sigma(theta):
+        return np.asarray(_joint_sigma(jnp.asarray(Wb), jnp.asarray(y), jnp.asarray(theta), dof))
+
+    theta, cov, sigma = _reweighted_fit(solve, joint_sigma, Wb, y, dof, weighted, max_reweightings, tol)
     return LeastSquaresResult(theta=theta, std=np.sqrt(np.diagonal(cov)), covariance=cov, joint_sigma=sigma,
                               weighted=weighted)
 

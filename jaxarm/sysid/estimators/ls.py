@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from functools import partial
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -51,6 +52,37 @@ def _joint_sigma(Wb, y, theta, dof):
     return jnp.sqrt(jnp.sum(residual**2, axis=0) / (residual.shape[0] - b / dof))
 
 
+def _reweighted_fit(solve: Callable, joint_sigma: Callable, Wb, y, dof: int, weighted: bool,
+                    max_reweightings: int, tol: float):
+    """(theta, covariance, joint_sigma) of an unweighted or per-joint-weighted linear estimator: the one
+    re-weighting rule of WLS (``least_squares``) and weighted IV (``instrumental_variables``).
+
+    Args:
+        solve: ``row_weights -> (theta, (A^T A)^-1)`` of the estimator on rows scaled by
+            ``row_weights`` ((N n,), or ``None`` for none).
+        joint_sigma: ``theta -> (n,)`` residual std per joint of the unweighted rows.
+        Wb, y: (N n, b) regressor, (N n,) efforts, for the unweighted residual.
+
+    Unweighted: covariance ``s^2 (A^T A)^-1`` with ``s^2`` the residual variance. Weighted: every
+    joint's rows are divided by its residual std, re-estimated from the new fit until it changes by
+    less than ``tol`` (relative) or ``max_reweightings`` fits; the covariance is ``(A^T A)^-1`` of the
+    weights the estimate used (the final std is within ``tol`` of them).
+    """
+    rows, b = Wb.shape
+    theta, inverse = solve(None)
+    sigma = joint_sigma(theta)
+    if not weighted:
+        residual = y - Wb @ theta
+        return theta, (residual**2).sum() / (rows - b) * inverse, sigma
+    cov = inverse
+    for _ in range(max_reweightings):
+        theta, cov = solve(np.tile(1.0 / np.asarray(sigma), rows // dof))
+        previous, sigma = sigma, joint_sigma(theta)
+        if float(np.max(np.abs(np.asarray(sigma) / np.asarray(previous) - 1.0))) < tol:
+            break
+    return theta, cov, sigma
+
+
 def least_squares(Wb, y, dof: int, weighted: bool = False, max_reweightings: int = 20,
                   tol: float = 1e-4) -> LeastSquaresResult:
     """OLS or WLS estimate of the base parameters with standard errors.
@@ -72,20 +104,15 @@ def least_squares(Wb, y, dof: int, weighted: bool = False, max_reweightings: int
         max_reweightings: cap on the WLS re-weightings; tol: their stopping rule.
     """
     Wb, y = jnp.asarray(Wb), jnp.asarray(y)
-    rows, b = Wb.shape
-    theta, gram_inv = _solve(Wb, y)
-    sigma_joint = _joint_sigma(Wb, y, theta, dof)
-    if not weighted:
-        residual = y - Wb @ theta
-        cov = jnp.sum(residual**2) / (rows - b) * gram_inv
-    else:
-        for _ in range(max_reweightings):
-            w = jnp.tile(1.0 / sigma_joint, rows // dof)
-            theta, cov = _solve(Wb * w[:, None], y * w)
-            previous, sigma_joint = sigma_joint, _joint_sigma(Wb, y, theta, dof)
-            if float(jnp.max(jnp.abs(sigma_joint / previous - 1.0))) < tol:
-                break
-        # Covariance of the weights the estimate used; sigma_joint is within tol of them.
+
+    def solve(row_weights):
+        if row_weights is None:
+            return _solve(Wb, y)
+        w = jnp.asarray(row_weights, Wb.dtype)
+        return _solve(Wb * w[:, None], y * w)
+
+    theta, cov, sigma_joint = _reweighted_fit(solve, lambda theta: _joint_sigma(Wb, y, theta, dof), Wb, y, dof,
+                                              weighted, max_reweightings, tol)
     return LeastSquaresResult(theta=np.asarray(theta), std=np.sqrt(np.asarray(jnp.diagonal(cov))),
                               covariance=np.asarray(cov), joint_sigma=np.asarray(sigma_joint),
                               weighted=weighted)
