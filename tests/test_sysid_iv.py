@@ -49,6 +49,17 @@ def test_iv_with_the_regressor_as_its_own_instrument_is_ols():
     np.testing.assert_allclose(iv.covariance, sigma2 * np.linalg.inv(W.T @ W), rtol=1e-8)
 
 
+def test_weighted_fits_refuse_zero_reweightings():
+    """A weighted fit with no re-weighting would have no weights: refused by name, for WLS and IV."""
+    rng = np.random.default_rng(1)
+    W, y = rng.standard_normal((30, 2)), rng.standard_normal(30)
+    with pytest.raises(ValueError, match=r"least_squares: max_reweightings=0; a weighted fit needs at least 1"):
+        least_squares(W, y, 3, weighted=True, max_reweightings=0)
+    with pytest.raises(ValueError, match=r"instrumental_variables: max_reweightings=0; a weighted fit needs"):
+        instrumental_variables(W, y, W, 3, weighted=True, max_reweightings=0)
+    assert least_squares(W, y, 3, max_reweightings=0).theta.shape == (2,)  # unweighted: none needed
+
+
 @pytest.fixture(scope="module")
 def rrpr_eiv():
     """rrpr, 6 s at 500 Hz, 1e-3 rad | m encoder noise (ten times the shipped config's, so that

@@ -83,7 +83,8 @@ def instrumental_variables(Wb, y, Zb, dof: int, weighted: bool = False, max_rewe
     def joint_sigma(theta):
         return np.asarray(_joint_sigma(jnp.asarray(Wb), jnp.asarray(y), jnp.asarray(theta), dof))
 
-    theta, cov, sigma = _reweighted_fit(solve, joint_sigma, Wb, y, dof, weighted, max_reweightings, tol)
+    theta, cov, sigma = _reweighted_fit("instrumental_variables", solve, joint_sigma, Wb, y, dof, weighted,
+                                       max_reweightings, tol)
     return LeastSquaresResult(theta=theta, std=np.sqrt(np.diagonal(cov)), covariance=cov, joint_sigma=sigma,
                               weighted=weighted)
 

@@ -52,7 +52,7 @@ def _joint_sigma(Wb, y, theta, dof):
     return jnp.sqrt(jnp.sum(residual**2, axis=0) / (residual.shape[0] - b / dof))
 
 
-def _reweighted_fit(solve: Callable, joint_sigma: Callable, Wb, y, dof: int, weighted: bool,
+def _reweighted_fit(caller: str, solve: Callable, joint_sigma: Callable, Wb, y, dof: int, weighted: bool,
                     max_reweightings: int, tol: float):
     """(theta, covariance, joint_sigma) of an unweighted or per-joint-weighted linear estimator: the one
     re-weighting rule of WLS (``least_squares``) and weighted IV (``instrumental_variables``).
@@ -68,13 +68,14 @@ def _reweighted_fit(solve: Callable, joint_sigma: Callable, Wb, y, dof: int, wei
     less than ``tol`` (relative) or ``max_reweightings`` fits; the covariance is ``(A^T A)^-1`` of the
     weights the estimate used (the final std is within ``tol`` of them).
     """
+    if weighted and not max_reweightings >= 1:
+        raise ValueError(f"{caller}: max_reweightings={max_reweightings!r}; a weighted fit needs at least 1")
     rows, b = Wb.shape
     theta, inverse = solve(None)
     sigma = joint_sigma(theta)
     if not weighted:
         residual = y - Wb @ theta
         return theta, (residual**2).sum() / (rows - b) * inverse, sigma
-    cov = inverse
     for _ in range(max_reweightings):
         theta, cov = solve(np.tile(1.0 / np.asarray(sigma), rows // dof))
         previous, sigma = sigma, joint_sigma(theta)
@@ -111,8 +112,8 @@ def least_squares(Wb, y, dof: int, weighted: bool = False, max_reweightings: int
         w = jnp.asarray(row_weights, Wb.dtype)
         return _solve(Wb * w[:, None], y * w)
 
-    theta, cov, sigma_joint = _reweighted_fit(solve, lambda theta: _joint_sigma(Wb, y, theta, dof), Wb, y, dof,
-                                              weighted, max_reweightings, tol)
+    theta, cov, sigma_joint = _reweighted_fit("least_squares", solve, lambda theta: _joint_sigma(Wb, y, theta, dof),
+                                              Wb, y, dof, weighted, max_reweightings, tol)
     return LeastSquaresResult(theta=np.asarray(theta), std=np.sqrt(np.asarray(jnp.diagonal(cov))),
                               covariance=np.asarray(cov), joint_sigma=np.asarray(sigma_joint),
                               weighted=weighted)
