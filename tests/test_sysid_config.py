@@ -41,6 +41,7 @@ def test_unknown_keys_are_rejected_at_every_level(config, message):
      r"data.rate: for synthetic data only"),
     ({"initial_model": "planar2", "data": {"path": "log.csv"}, "estimator": "iv"}, r"estimator='iv' simulates"),
     ({**SYNTHETIC, "data": {"derivatives": "none", "filter": {"window": 30}}}, r"window=30: expected an odd number"),
+    ({**SYNTHETIC, "data": {"dynamics": "rows"}}, r"data.dynamics='rows'; expected one of \['fast', 'reference'\]"),
 ])
 def test_values_and_combinations_that_would_do_nothing_are_rejected(config, message):
     with pytest.raises(ConfigError, match=message):

@@ -146,6 +146,76 @@ def test_simulated_tracking_is_stable_on_the_light_wrist():
     assert not np.max(np.abs(fixed.q - q_des)[:, 3]) < 0.01 * swing[3]
 
 
+SIM_FAST_TOL = 1e-9  # float64: the row path against the reference, 200 Euler steps of a closed loop [rad | m]
+
+
+@pytest.mark.extended  # compiles the row path of every simulation; the default suite checks the names
+def test_sysid_simulations_on_the_fast_path_equal_the_reference():
+    """``dynamics="fast"`` in generate_data(method="simulate"), closed_loop_log (IDIM-IV's
+    instruments) and free_simulation: the same logs as the reference dynamics, to round-off. planar2:
+    the plumbing is under test here; test_fast_paths ties the row path to the reference on every model."""
+    from jaxarm.sysid import closed_loop_log
+    from jaxarm.sysid.estimators import free_simulation
+
+    from unittest import mock
+
+    from jaxarm import sim
+
+    robot = jaxarm.load_robot("planar2")
+    traj = fit_to_limits(robot, random_fourier(robot, 3, 4.0, seed=0), margin=0.3)
+    kw = dict(duration=1.0, rate=200.0, method="simulate", integrator="semi_implicit_euler", substeps=1)
+    traced = []  # the dynamics each simulator call was traced with: equal logs alone would not show that "fast" ran
+
+    def record(caller, dynamics, structure):
+        traced.append(dynamics)
+        return check(caller, dynamics, structure)
+
+    check = sim._check_dynamics
+
+    def run(call, dynamics):
+        traced.clear()
+        with mock.patch.object(sim, "_check_dynamics", record):
+            out = call(dynamics)
+        assert traced and set(traced) == {dynamics}, (dynamics, traced)
+        return out
+
+    logs = {d: run(lambda d: generate_data(robot, traj, dynamics=d, **kw)[1], d) for d in ("reference", "fast")}
+    for field in ("q", "qd", "qdd", "tau"):
+        scale = max(1.0, float(np.max(np.abs(getattr(logs["reference"], field)))))
+        np.testing.assert_allclose(getattr(logs["fast"], field), getattr(logs["reference"], field), rtol=0,
+                                   atol=SIM_FAST_TOL * scale, err_msg=field)
+    heavier = robot.replace(mass=robot.mass * 1.2)
+    loops = {d: run(lambda d: closed_loop_log(heavier, robot, traj, logs["reference"].t,
+                                              integrator="semi_implicit_euler", dynamics=d), d)
+             for d in ("reference", "fast")}
+    np.testing.assert_allclose(loops["fast"].q, loops["reference"].q, rtol=0, atol=SIM_FAST_TOL)
+    assert np.max(np.abs(loops["fast"].q - logs["reference"].q)) > 1e-6  # the heavier plant is what ran
+    d = logs["reference"]
+    free = {dyn: run(lambda dyn: free_simulation(robot, d.t, d.q, d.qd, d.tau, horizon=20, dynamics=dyn), dyn)
+            for dyn in ("reference", "fast")}
+    np.testing.assert_allclose(free["fast"], free["reference"], rtol=0, atol=SIM_FAST_TOL)
+
+
+def test_sysid_simulations_refuse_an_unknown_dynamics_by_name():
+    from jaxarm.sysid import closed_loop_log
+    from jaxarm.sysid.estimators import fit_simulation_error, free_simulation, simulated_instruments
+
+    robot = jaxarm.load_robot("planar2")
+    traj = random_fourier(robot, 2, 2.0, seed=0)
+    t, q = np.linspace(0.0, 1.0, 11), np.zeros((11, 2))
+    expected = r"dynamics='rows'; expected one of \['fast', 'reference'\]"
+    with pytest.raises(ValueError, match="generate_data: " + expected):
+        generate_data(robot, traj, duration=1.0, rate=10.0, method="simulate", dynamics="rows")
+    with pytest.raises(ValueError, match="closed_loop_log: " + expected):
+        closed_loop_log(robot, robot, traj, t, dynamics="rows")
+    with pytest.raises(ValueError, match="free_simulation: " + expected):
+        free_simulation(robot, t, q, q, q, horizon=5, dynamics="rows")
+    with pytest.raises(ValueError, match="fit_simulation_error: " + expected):
+        fit_simulation_error(robot, t, q, q, [("mass", 0)], dynamics="rows")
+    with pytest.raises(ValueError, match="simulated_instruments: " + expected):
+        simulated_instruments(robot, None, None, traj, t, lambda d: d, dynamics="rows")
+
+
 def test_unevenly_spaced_time_is_caught_at_load_in_plain_numbers(tmp_path):
     """The filter, the simulator and the shooting fit assume one fixed step: a log with a
     dropped or jittered sample fails at load, naming the first irregular step without numpy

@@ -92,7 +92,7 @@ class _Data:
     heldout_clean: object = None
     noise_floor: np.ndarray | None = None
     traj: object = None
-    sim: dict = dataclasses.field(default_factory=dict)   # integrator, substeps
+    sim: dict = dataclasses.field(default_factory=dict)   # integrator, substeps, dynamics
 
 
 def _load_model(key, value):
@@ -172,7 +172,7 @@ def _data(cfg, true, progress) -> _Data:
     from jaxarm.sysid.regressor import base_parameters
 
     dcfg = cfg["data"]
-    sim = dict(integrator=dcfg["integrator"], substeps=int(dcfg["substeps"]))
+    sim = dict(integrator=dcfg["integrator"], substeps=int(dcfg["substeps"]), dynamics=dcfg["dynamics"])
     if cfg["_log"]:
         train = sd.load_log(dcfg["path"], dof=true.dof)
         heldout = sd.load_log(dcfg["heldout_path"], dof=true.dof) if dcfg["heldout_path"] else train
@@ -480,7 +480,8 @@ def _free_simulation(cfg, models, data, identified, initial, report):
         horizon, stride = int(scfg["horizon"]), int(scfg["stride"])
         ref = data.heldout_clean if data.heldout.qd is None else data.heldout
         h_t, h_q, h_qd, h_tau = (x[::stride] for x in (ref.t, data.heldout.q, ref.qd, data.heldout.tau))
-        sim_kw = dict(integrator=data.sim["integrator"], substeps=data.sim["substeps"] * stride)
+        sim_kw = dict(integrator=data.sim["integrator"], substeps=data.sim["substeps"] * stride,
+                      dynamics=data.sim["dynamics"])
         q_ref = h_q[1: ((len(h_t) - 1) // horizon) * horizon + 1]
         free_rmse = {}
         compared = [("identified", identified), ("initial", initial)]

@@ -37,7 +37,7 @@ _DATA_SYNTHETIC = {
     "torque_noise": (NUMBER, 0.0), "method": (str, "inverse_dynamics"), "derivatives": (str, "exact"),
 }
 _DATA_LOG = {"path": (str, None), "heldout_path": (str, None)}
-_DATA_COMMON = {"integrator": (str, "rk4"), "substeps": (int, 4), "filter": _FILTER}
+_DATA_COMMON = {"integrator": (str, "rk4"), "substeps": (int, 4), "dynamics": (str, "reference"), "filter": _FILTER}
 _FIT_LINEAR = {"steps": (int, 300), "solver": (str, "lm"), "tol": (NUMBER, 1e-14), "chi2_tol": (NUMBER, 1e-4)}
 _FIT_SHOOTING = {"steps": (int, 50), "free": (list, None), "initial_factors": (list, None), "window": (int, 20),
                  "tol": (NUMBER, 1e-10)}
@@ -229,6 +229,10 @@ def _check_values(cfg):
     for key in ("method",):
         if data[key] not in ("inverse_dynamics", "simulate"):
             raise ConfigError(f"data.method={data[key]!r}; expected 'inverse_dynamics' or 'simulate'")
+    from jaxarm.sim import DYNAMICS  # the simulator's own list (imports jax, which validation needs anyway)
+
+    if data["dynamics"] not in DYNAMICS:
+        raise ConfigError(f"data.dynamics={data['dynamics']!r}; expected one of {list(DYNAMICS)}")
     if data["derivatives"] not in ("exact", "none"):
         raise ConfigError(f"data.derivatives={data['derivatives']!r}; expected 'exact' or 'none'")
     draws = cfg["coverage"]["draws"]

@@ -91,9 +91,23 @@ class SysIdData:
                          qd=cut(self.qd), qdd=cut(self.qdd))
 
 
-def _tracking_rollout(robot, traj, t, dt, kp, kd, integrator, substeps, controller=None):
+def check_dynamics(caller: str, dynamics: str) -> None:
+    """Raise ``ValueError`` naming ``caller`` unless ``dynamics`` is one of ``jaxarm.sim.DYNAMICS``.
+
+    The sysid simulations step ``"reference"`` by default (the array route everything is checked
+    against); ``"fast"`` (the row path) steps one arm many times faster (docs/simulator.md, "One
+    arm"; docs/sysid.md, "Simulations") and computes the same states to round-off. Under ``jax.jacfwd``
+    (the simulation-error fit) the fast path's tangents are the reference path's, so it gains nothing there.
+    """
+    from jaxarm.sim import DYNAMICS
+
+    if dynamics not in DYNAMICS:
+        raise ValueError(f"{caller}: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
+
+
+def _tracking_rollout(robot, traj, t, dt, kp, kd, integrator, substeps, controller=None, dynamics="reference"):
     """``robot`` (the plant) under ``tau = ID_controller(q_des) + kp e + kd e_dot`` (controller
-    default: the plant itself)."""
+    default: the plant itself), stepped with ``dynamics``."""
     from jaxarm.sim import acceleration, init_state, step
 
     q_des, qd_des, qdd_des = evaluate(traj, t)
@@ -104,8 +118,8 @@ def _tracking_rollout(robot, traj, t, dt, kp, kd, integrator, substeps, controll
     def body(s, k):
         tau = ff[k] + kp[k] * (q_des[k] - s.q) + kd[k] * (qd_des[k] - s.qd)
         tau = jnp.clip(tau, -robot.effort_limit, robot.effort_limit)
-        qdd = acceleration(robot, s.q, s.qd, tau)
-        nxt = step(robot, s, tau, dt, integrator=integrator, substeps=substeps)
+        qdd = acceleration(robot, s.q, s.qd, tau, dynamics=dynamics)
+        nxt = step(robot, s, tau, dt, integrator=integrator, substeps=substeps, dynamics=dynamics)
         return nxt, (s.q, s.qd, qdd, tau)
 
     _, (q, qd, qdd, tau) = jax.lax.scan(body, state, jnp.arange(t.shape[0]))
@@ -153,11 +167,12 @@ def tracking_gains(robot: Robot, traj: FourierTrajectory, t, *, frequency: float
     return kp, kd
 
 
-_tracking_rollout_jit = jax.jit(_tracking_rollout, static_argnums=(6, 7))
+_tracking_rollout_jit = jax.jit(_tracking_rollout, static_argnums=(6, 7), static_argnames=("dynamics",))
 
 
 def closed_loop_log(plant: Robot, controller: Robot, traj: FourierTrajectory, t, *, frequency: float = 20.0,
-                    damping_ratio: float = 1.0, integrator: str = "rk4", substeps: int = 1) -> SysIdData:
+                    damping_ratio: float = 1.0, integrator: str = "rk4", substeps: int = 1,
+                    dynamics: str = "reference") -> SysIdData:
     """Noise-free log of ``plant`` tracking ``traj`` under the controller's law.
 
     ``tau = ID_controller(q_des) + kp e + kd e_dot`` with ``tracking_gains(controller, ...)``
@@ -168,28 +183,30 @@ def closed_loop_log(plant: Robot, controller: Robot, traj: FourierTrajectory, t,
     Args:
         t: (T,) uniformly spaced sample times [s] (the log's); frequency [rad/s], damping_ratio:
             the PD loop (``tracking_gains``).
+        dynamics: ``"reference"`` or ``"fast"`` (``check_dynamics``).
 
     Returns:
         ``SysIdData`` with ``q``, ``qd``, ``qdd`` (plant's) and the applied ``tau``.
     """
+    check_dynamics("closed_loop_log", dynamics)
     t = np.asarray(t, dtype=np.float64)
     dt = float(np.mean(np.diff(t)))
     dtype = plant.mass.dtype
     kp, kd = tracking_gains(controller, traj, t, frequency=frequency, damping_ratio=damping_ratio)
     q, qd, qdd, tau = _closed_loop_jit(plant, traj, jnp.asarray(t, dtype=dtype), dt, kp, kd, integrator, substeps,
-                                       controller)
+                                       controller, dynamics=dynamics)
     q, qd, qdd, tau = (np.asarray(x, dtype=np.float64) for x in (q, qd, qdd, tau))
     return SysIdData(t=t, q=q, tau=tau, qd=qd, qdd=qdd)
 
 
-_closed_loop_jit = jax.jit(_tracking_rollout, static_argnums=(6, 7))
+_closed_loop_jit = jax.jit(_tracking_rollout, static_argnums=(6, 7), static_argnames=("dynamics",))
 
 
 def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rate: float,
                   encoder_noise: float = 0.0, torque_noise: float = 0.0, seed: int = 0,
                   method: str = "inverse_dynamics", derivatives: str = "exact",
                   start: float = 0.0, tracking_frequency: float = 20.0, tracking_damping: float = 1.0,
-                  kp=None, kd=None, integrator: str = "rk4", substeps: int = 4):
+                  kp=None, kd=None, integrator: str = "rk4", substeps: int = 4, dynamics: str = "reference"):
     """Sample the true robot along an excitation trajectory and add measurement noise.
 
     Args:
@@ -207,6 +224,8 @@ def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rat
         derivatives: ``"exact"`` logs the noise-free qd, qdd; ``"none"`` logs q and tau only
             (estimate them with ``with_derivatives``).
         start: time of the first sample [s] (a held-out set can start elsewhere on the period).
+        integrator, substeps, dynamics: the simulation of ``method="simulate"`` (``jaxarm.sim.step``;
+            ``dynamics`` ``"reference"`` or ``"fast"``, ``check_dynamics``).
 
     Returns:
         (noisy ``SysIdData``, noise-free ``SysIdData``, per-joint torque noise std (n,)).
@@ -215,6 +234,7 @@ def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rat
         raise ValueError(f"generate_data: method={method!r}; expected 'inverse_dynamics' or 'simulate'")
     if derivatives not in ("exact", "none"):
         raise ValueError(f"generate_data: derivatives={derivatives!r}; expected 'exact' or 'none'")
+    check_dynamics("generate_data", dynamics)
     count = int(round(duration * rate))
     dt = 1.0 / rate
     dtype = robot.mass.dtype
@@ -225,7 +245,8 @@ def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rat
     else:
         kp_t, kd_t = tracking_gains(robot, traj, t, frequency=tracking_frequency,
                                     damping_ratio=tracking_damping, kp=kp, kd=kd)
-        q, qd, qdd, tau = _tracking_rollout_jit(robot, traj, t, dt, kp_t, kd_t, integrator, substeps)
+        q, qd, qdd, tau = _tracking_rollout_jit(robot, traj, t, dt, kp_t, kd_t, integrator, substeps,
+                                                dynamics=dynamics)
     q, qd, qdd, tau = (np.asarray(x, dtype=np.float64) for x in (q, qd, qdd, tau))
     clean = SysIdData(t=np.asarray(t, dtype=np.float64), q=q, tau=tau, qd=qd, qdd=qdd)
     noisy, tau_std = add_measurement_noise(clean, encoder_noise=encoder_noise, torque_noise=torque_noise,

@@ -142,7 +142,7 @@ def full_from_base(bp, theta_b, reference) -> np.ndarray:
 
 def simulated_instruments(template, bp, reference_theta, traj, t, prepare, *, controller=None,
                           positions_only: bool = True, frequency: float = 20.0, damping_ratio: float = 1.0,
-                          integrator: str = "rk4", substeps: int = 1):
+                          integrator: str = "rk4", substeps: int = 1, dynamics: str = "reference"):
     """The ``instruments`` callable of ``idim_iv`` for an experiment with a known reference.
 
     ``theta_b -> Zb``: the model with base parameters ``theta_b`` (``full_from_base`` on
@@ -157,17 +157,20 @@ def simulated_instruments(template, bp, reference_theta, traj, t, prepare, *, co
         controller: the model inside the experiment's controller (default ``template``).
         positions_only: hand ``prepare`` the simulated positions and efforts only (the
             measurements' derivatives come from the filter); False: also the simulated qd, qdd.
+        integrator, substeps, dynamics: the simulation (``closed_loop_log``); ``dynamics="fast"``
+            simulates each iteration's model faster (``jaxarm.sysid.data.check_dynamics``).
     """
-    from jaxarm.sysid.data import SysIdData, closed_loop_log
+    from jaxarm.sysid.data import SysIdData, check_dynamics, closed_loop_log
     from jaxarm.sysid.parameters import theta_to_robot
     from jaxarm.sysid.regressor import stacked_regressor
 
+    check_dynamics("simulated_instruments", dynamics)
     controller = template if controller is None else controller
 
     def instruments(theta_b):
         plant = theta_to_robot(template, jnp.asarray(full_from_base(bp, theta_b, reference_theta)))
         log = closed_loop_log(plant, controller, traj, t, frequency=frequency, damping_ratio=damping_ratio,
-                              integrator=integrator, substeps=substeps)
+                              integrator=integrator, substeps=substeps, dynamics=dynamics)
         d = prepare(SysIdData(t=log.t, q=log.q, tau=log.tau) if positions_only else log)
         return np.asarray(bp.base_regressor(np.asarray(stacked_regressor(template, d.q, d.qd, d.qdd))))
 

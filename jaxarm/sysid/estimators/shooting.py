@@ -52,7 +52,7 @@ class SimulationErrorFit:
 
 
 def _shooting_problem(robot, t, q, tau, free, *, window, position_noise, continuity_weight,
-                      integrator, substeps, qd_init, velocity_unit):
+                      integrator, substeps, qd_init, velocity_unit, dynamics="reference"):
     """Residuals, their block-sparse Jacobian and the start point of ``fit_simulation_error``
     (variables: ``k`` log-scales, then ``(q, qd)`` corrections of every window's start node)."""
     from jaxarm.sim import init_state, step
@@ -84,7 +84,7 @@ def _shooting_problem(robot, t, q, tau, free, *, window, position_noise, continu
 
     def simulate_window(model, node, taus):
         def body(s, tau_k):
-            s = step(model, s, tau_k, dt, integrator=integrator, substeps=substeps)
+            s = step(model, s, tau_k, dt, integrator=integrator, substeps=substeps, dynamics=dynamics)
             return s, (s.q, s.qd)
 
         _, (qs, qds) = jax.lax.scan(body, init_state(model, node[0], node[1]), taus)
@@ -141,7 +141,7 @@ def fit_simulation_error(robot: Robot, t, q, tau, free: Sequence[tuple], *, wind
                          steps: int = 50, position_noise: float = 1e-3, continuity_weight: float = 1.0,
                          integrator: str = "rk4", substeps: int = 1, qd_init=None,
                          velocity_unit: float = 0.01, tol: float = 1e-10,
-                         progress: bool = False) -> SimulationErrorFit:
+                         progress: bool = False, dynamics: str = "reference") -> SimulationErrorFit:
     """Fit selected parameters to a position-only log by multiple shooting through ``jaxarm.sim``.
 
     The log is cut into windows of ``window`` steps. Window ``w`` starts from a free state
@@ -164,11 +164,16 @@ def fit_simulation_error(robot: Robot, t, q, tau, free: Sequence[tuple], *, wind
         qd_init: (N, n) velocity estimates for the nodes (e.g. ``with_derivatives(..., trim=False).qd``);
             default central differences of ``q``.
         velocity_unit: scale of the node-velocity variables [rad/s | m/s] (conditioning only).
+        dynamics: ``"reference"`` or ``"fast"`` (``jaxarm.sysid.data.check_dynamics``): the same fit,
+            no faster here, since ``jax.jacfwd`` of the fast step computes the reference tangents.
     """
+    from jaxarm.sysid.data import check_dynamics
+
+    check_dynamics("fit_simulation_error", dynamics)
     residuals, jacobian, x0 = _shooting_problem(
         robot, t, q, tau, free, window=window, position_noise=position_noise,
         continuity_weight=continuity_weight, integrator=integrator, substeps=substeps,
-        qd_init=qd_init, velocity_unit=velocity_unit)
+        qd_init=qd_init, velocity_unit=velocity_unit, dynamics=dynamics)
     k = len(free)
     x, history, conv = solvers.levenberg_marquardt(residuals, x0, steps, tol, "simulation-error fit (LM)",
                                                    progress, jacobian=jacobian)
@@ -177,29 +182,36 @@ def fit_simulation_error(robot: Robot, t, q, tau, free: Sequence[tuple], *, wind
                               convergence=conv)
 
 
-def _free_rollout(model, q0, qd0, taus, dt, integrator, substeps):
+def _free_rollout(model, q0, qd0, taus, dt, integrator, substeps, dynamics):
     from jaxarm.sim import init_state, rollout
 
-    _, traj = rollout(model, init_state(model, q0, qd0), taus, dt, integrator=integrator, substeps=substeps)
+    _, traj = rollout(model, init_state(model, q0, qd0), taus, dt, integrator=integrator, substeps=substeps,
+                      dynamics=dynamics)
     return traj.q
 
 
 # One compilation per robot structure and step settings, shared by every model compared.
-@partial(jax.jit, static_argnums=(5, 6))
-def _free_rollouts(model, q0s, qd0s, taus, dt, integrator, substeps):
-    one = lambda q0, qd0, taus_: _free_rollout(model, q0, qd0, taus_, dt, integrator, substeps)
+@partial(jax.jit, static_argnums=(5, 6, 7))
+def _free_rollouts(model, q0s, qd0s, taus, dt, integrator, substeps, dynamics):
+    one = lambda q0, qd0, taus_: _free_rollout(model, q0, qd0, taus_, dt, integrator, substeps, dynamics)
     return jax.vmap(one)(q0s, qd0s, taus)
 
 
-def free_simulation(robot: Robot, t, q, qd, tau, horizon: int, integrator: str = "rk4", substeps: int = 4):
+def free_simulation(robot: Robot, t, q, qd, tau, horizon: int, integrator: str = "rk4", substeps: int = 4,
+                    dynamics: str = "reference"):
     """Open-loop simulation from logged states, restarted every ``horizon`` steps.
 
     Args:
         t: (N,) uniform times; q, qd: (N, n) logged states (restart points); tau: (N, n) efforts.
+        integrator, substeps, dynamics: the simulation (``jaxarm.sim.rollout``; ``dynamics``
+            ``"reference"`` or ``"fast"``, ``jaxarm.sysid.data.check_dynamics``).
 
     Returns:
         (segments * horizon, n) simulated positions aligned with ``q[1 : segments * horizon + 1]``.
     """
+    from jaxarm.sysid.data import check_dynamics
+
+    check_dynamics("free_simulation", dynamics)
     dt = float(np.mean(np.diff(np.asarray(t))))
     segments = (np.asarray(q).shape[0] - 1) // horizon
     used = segments * horizon
@@ -208,5 +220,5 @@ def free_simulation(robot: Robot, t, q, qd, tau, horizon: int, integrator: str =
     starts_qd = jnp.asarray(np.asarray(qd)[:used:horizon], dtype=dtype)
     taus = jnp.asarray(np.asarray(tau)[:used].reshape(segments, horizon, -1), dtype=dtype)
 
-    qs = _free_rollouts(robot, starts_q, starts_qd, taus, dt, integrator, substeps)
+    qs = _free_rollouts(robot, starts_q, starts_qd, taus, dt, integrator, substeps, dynamics)
     return np.asarray(qs).reshape(used, -1)
