@@ -109,6 +109,17 @@ def test_single_arm_benchmark_runs_and_its_calls_agree(tmp_path):
     assert "| planar2 | rollout (fast) |" in (tmp_path / "table.md").read_text()
 
 
+@pytest.mark.extended  # tooling: the sysid-simulations benchmark's own run, tiny (planar2, 0.5 s), in CI's extended tier
+def test_sysid_simulations_benchmark_runs():
+    run = subprocess.run([sys.executable, "bench/sysid_simulations.py", "--models", "planar2", "--duration", "0.5",
+                          "--repeats", "1"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    rows = [line.split("|")[1:-1] for line in run.stdout.splitlines() if line.startswith("| ") and " s " not in line]
+    rows = [[cell.strip() for cell in row] for row in rows if row and row[1].strip() in ("reference", "fast")]
+    assert len(rows) == 6, run.stdout
+    assert all(float(row[-1]) < 1e-9 for row in rows), run.stdout  # fast and reference positions agree
+
+
 # --- the optional-dependency helper ------------------------------------------------------------
 
 def test_missing_package_names_its_extra(monkeypatch):
