@@ -164,17 +164,18 @@ def test_sysid_simulations_on_the_fast_path_equal_the_reference():
     robot = jaxarm.load_robot("planar2")
     traj = fit_to_limits(robot, random_fourier(robot, 3, 4.0, seed=0), margin=0.3)
     kw = dict(duration=1.0, rate=200.0, method="simulate", integrator="semi_implicit_euler", substeps=1)
-    traced = []  # the dynamics each simulator call was traced with: equal logs alone would not show that "fast" ran
+    traced = []  # which dynamics code each call traced: equal logs alone would not show that "fast" ran
 
-    def record(caller, dynamics, structure):
-        traced.append(dynamics)
-        return check(caller, dynamics, structure)
-
-    check = sim._check_dynamics
+    def recording(name, function):
+        def wrapped(*args, **kwargs):
+            traced.append(name)
+            return function(*args, **kwargs)
+        return wrapped
 
     def run(call, dynamics):
         traced.clear()
-        with mock.patch.object(sim, "_check_dynamics", record):
+        with mock.patch.object(sim, "accel_rows", recording("fast", sim.accel_rows)), \
+                mock.patch.object(sim, "_reference_acceleration", recording("reference", sim._reference_acceleration)):
             out = call(dynamics)
         assert traced and set(traced) == {dynamics}, (dynamics, traced)
         return out

@@ -91,20 +91,6 @@ class SysIdData:
                          qd=cut(self.qd), qdd=cut(self.qdd))
 
 
-def check_dynamics(caller: str, dynamics: str) -> None:
-    """Raise ``ValueError`` naming ``caller`` unless ``dynamics`` is one of ``jaxarm.sim.DYNAMICS``.
-
-    The sysid simulations step ``"reference"`` by default (the array route everything is checked
-    against); ``"fast"`` (the row path) steps one arm many times faster (docs/simulator.md, "One
-    arm"; docs/sysid.md, "Simulations") and computes the same states to round-off. Under ``jax.jacfwd``
-    (the simulation-error fit) the fast path's tangents are the reference path's, so it gains nothing there.
-    """
-    from jaxarm.sim import DYNAMICS
-
-    if dynamics not in DYNAMICS:
-        raise ValueError(f"{caller}: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
-
-
 def _tracking_rollout(robot, traj, t, dt, kp, kd, integrator, substeps, controller=None, dynamics="reference"):
     """``robot`` (the plant) under ``tau = ID_controller(q_des) + kp e + kd e_dot`` (controller
     default: the plant itself), stepped with ``dynamics``."""
@@ -183,12 +169,14 @@ def closed_loop_log(plant: Robot, controller: Robot, traj: FourierTrajectory, t,
     Args:
         t: (T,) uniformly spaced sample times [s] (the log's); frequency [rad/s], damping_ratio:
             the PD loop (``tracking_gains``).
-        dynamics: ``"reference"`` or ``"fast"`` (``check_dynamics``).
+        dynamics: ``"reference"`` (default) or ``"fast"`` (docs/sysid.md, "Simulations").
 
     Returns:
         ``SysIdData`` with ``q``, ``qd``, ``qdd`` (plant's) and the applied ``tau``.
     """
-    check_dynamics("closed_loop_log", dynamics)
+    from jaxarm.sim import _check_dynamics
+
+    _check_dynamics("closed_loop_log", dynamics, None)  # on the host, by the caller's name
     t = np.asarray(t, dtype=np.float64)
     dt = float(np.mean(np.diff(t)))
     dtype = plant.mass.dtype
@@ -225,7 +213,7 @@ def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rat
             (estimate them with ``with_derivatives``).
         start: time of the first sample [s] (a held-out set can start elsewhere on the period).
         integrator, substeps, dynamics: the simulation of ``method="simulate"`` (``jaxarm.sim.step``;
-            ``dynamics`` ``"reference"`` or ``"fast"``, ``check_dynamics``).
+            ``dynamics`` ``"reference"`` or ``"fast"``: docs/sysid.md, "Simulations").
 
     Returns:
         (noisy ``SysIdData``, noise-free ``SysIdData``, per-joint torque noise std (n,)).
@@ -234,7 +222,9 @@ def generate_data(robot: Robot, traj: FourierTrajectory, *, duration: float, rat
         raise ValueError(f"generate_data: method={method!r}; expected 'inverse_dynamics' or 'simulate'")
     if derivatives not in ("exact", "none"):
         raise ValueError(f"generate_data: derivatives={derivatives!r}; expected 'exact' or 'none'")
-    check_dynamics("generate_data", dynamics)
+    from jaxarm.sim import _check_dynamics
+
+    _check_dynamics("generate_data", dynamics, None)
     count = int(round(duration * rate))
     dt = 1.0 / rate
     dtype = robot.mass.dtype

@@ -158,13 +158,14 @@ def simulated_instruments(template, bp, reference_theta, traj, t, prepare, *, co
         positions_only: hand ``prepare`` the simulated positions and efforts only (the
             measurements' derivatives come from the filter); False: also the simulated qd, qdd.
         integrator, substeps, dynamics: the simulation (``closed_loop_log``); ``dynamics="fast"``
-            simulates each iteration's model faster (``jaxarm.sysid.data.check_dynamics``).
+            simulates each iteration's model faster (docs/sysid.md, "Simulations").
     """
-    from jaxarm.sysid.data import SysIdData, check_dynamics, closed_loop_log
+    from jaxarm.sim import _check_dynamics
+    from jaxarm.sysid.data import SysIdData, closed_loop_log
     from jaxarm.sysid.parameters import theta_to_robot
     from jaxarm.sysid.regressor import stacked_regressor
 
-    check_dynamics("simulated_instruments", dynamics)
+    _check_dynamics("simulated_instruments", dynamics, None)
     controller = template if controller is None else controller
 
     def instruments(theta_b):

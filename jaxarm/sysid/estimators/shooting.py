@@ -164,12 +164,12 @@ def fit_simulation_error(robot: Robot, t, q, tau, free: Sequence[tuple], *, wind
         qd_init: (N, n) velocity estimates for the nodes (e.g. ``with_derivatives(..., trim=False).qd``);
             default central differences of ``q``.
         velocity_unit: scale of the node-velocity variables [rad/s | m/s] (conditioning only).
-        dynamics: ``"reference"`` or ``"fast"`` (``jaxarm.sysid.data.check_dynamics``): the same fit,
-            no faster here, since ``jax.jacfwd`` of the fast step computes the reference tangents.
+        dynamics: ``"reference"`` or ``"fast"`` (docs/sysid.md, "Simulations"): the same fit, no
+            faster here, since ``jax.jacfwd`` of the fast step computes the reference tangents.
     """
-    from jaxarm.sysid.data import check_dynamics
+    from jaxarm.sim import _check_dynamics
 
-    check_dynamics("fit_simulation_error", dynamics)
+    _check_dynamics("fit_simulation_error", dynamics, None)
     residuals, jacobian, x0 = _shooting_problem(
         robot, t, q, tau, free, window=window, position_noise=position_noise,
         continuity_weight=continuity_weight, integrator=integrator, substeps=substeps,
@@ -204,14 +204,14 @@ def free_simulation(robot: Robot, t, q, qd, tau, horizon: int, integrator: str =
     Args:
         t: (N,) uniform times; q, qd: (N, n) logged states (restart points); tau: (N, n) efforts.
         integrator, substeps, dynamics: the simulation (``jaxarm.sim.rollout``; ``dynamics``
-            ``"reference"`` or ``"fast"``, ``jaxarm.sysid.data.check_dynamics``).
+            ``"reference"`` or ``"fast"``: docs/sysid.md, "Simulations").
 
     Returns:
         (segments * horizon, n) simulated positions aligned with ``q[1 : segments * horizon + 1]``.
     """
-    from jaxarm.sysid.data import check_dynamics
+    from jaxarm.sim import _check_dynamics
 
-    check_dynamics("free_simulation", dynamics)
+    _check_dynamics("free_simulation", dynamics, None)
     dt = float(np.mean(np.diff(np.asarray(t))))
     segments = (np.asarray(q).shape[0] - 1) // horizon
     used = segments * horizon
