@@ -130,7 +130,9 @@ def _mjcf(robot, integrator, dt, constraints):
     return xml if constraints else re.sub(r' (frictionloss|range)="[^"]*"', "", xml)
 
 
-def bench_mujoco(robot, integrator, batch, steps, dt, repeats, nthread, constraints=False):
+def bench_mujoco(robot, integrator, batch, steps, dt, repeats, nthread, constraints=False, control=None):
+    """``mujoco.rollout`` of ``batch`` arms from ``sample_configurations(robot, batch, seed=0)`` at rest;
+    ``control``: (batch, steps, n) efforts (``to_mjcf``'s unit-gear motors), default zero."""
     import mujoco
     from mujoco import rollout
 
@@ -142,7 +144,7 @@ def bench_mujoco(robot, integrator, batch, steps, dt, repeats, nthread, constrai
         datas[0].qpos[:] = q
         datas[0].qvel[:] = 0
         mujoco.mj_getState(model, datas[0], state0[i], spec)
-    control = np.zeros((batch, steps, model.nu))
+    control = np.zeros((batch, steps, model.nu)) if control is None else np.asarray(control, np.float64)
     out = np.zeros((batch, steps, state0.shape[1]))
     call = lambda: rollout.rollout(model, datas, state0, control, state=out, persistent_pool=True)
     call()

@@ -43,6 +43,7 @@ import numpy as np
 import jaxarm
 from _timing import best_time
 from jaxarm import sim
+from simulator import bench_mujoco as batch_mujoco  # bench/simulator.py: the batched MuJoCo anchor
 
 CALLS = ("rollout (reference)", "rollout (fast)", "Simulator")
 
@@ -80,26 +81,10 @@ def bench_jax(call, robot, steps, dt, repeats):
 
 
 def bench_mujoco(robot, steps, dt, repeats, constraints):
-    import re
-
-    import mujoco
-    from mujoco import rollout
-
-    xml = jaxarm.to_mjcf(robot, timestep=dt, integrator="Euler", mass_floor=1e-9, inertia_floor=1e-9)
-    if not constraints:
-        xml = re.sub(r' (frictionloss|range)="[^"]*"', "", xml)
-    model = mujoco.MjModel.from_xml_string(xml)
-    data = mujoco.MjData(model)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.zeros((1, mujoco.mj_stateSize(model, spec)))
-    q0, taus = _case(robot, steps, dt)
-    data.qpos[:] = q0
-    mujoco.mj_getState(model, data, state0[0], spec)
-    control = taus[None].astype(np.float64)  # to_mjcf's motors: gear 1, one per joint
-    out = np.zeros((1, steps, state0.shape[1]))
-    call = lambda: rollout.rollout(model, [data], state0, control, state=out)
-    call()
-    return steps / best_time(call, repeats)
+    """steps/s of ``mujoco.rollout`` of one arm, one thread, the same start and torques (``_case``)."""
+    _, taus = _case(robot, steps, dt)
+    return batch_mujoco(robot, "semi_implicit_euler", 1, steps, dt, repeats, nthread=1, constraints=constraints,
+                        control=taus[None])["steps_per_s"]
 
 
 def _table(rows, meta):
