@@ -154,12 +154,11 @@ def test_sysid_simulations_on_the_fast_path_equal_the_reference():
     """``dynamics="fast"`` in generate_data(method="simulate"), closed_loop_log (IDIM-IV's
     instruments) and free_simulation: the same logs as the reference dynamics, to round-off. planar2:
     the plumbing is under test here; test_fast_paths ties the row path to the reference on every model."""
-    from jaxarm.sysid import closed_loop_log
-    from jaxarm.sysid.estimators import free_simulation
-
     from unittest import mock
 
     from jaxarm import sim
+    from jaxarm.sysid import closed_loop_log
+    from jaxarm.sysid.estimators import free_simulation
 
     robot = jaxarm.load_robot("planar2")
     traj = fit_to_limits(robot, random_fourier(robot, 3, 4.0, seed=0), margin=0.3)
