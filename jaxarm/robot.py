@@ -43,11 +43,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxarm.errors import RobotSpecError
+
 __all__ = ["Robot", "RobotSpecError", "SingularMassMatrixError"]
-
-
-class RobotSpecError(ValueError):
-    """A robot specification (YAML, dict or arrays) is invalid."""
 
 
 class SingularMassMatrixError(RuntimeError):

@@ -31,16 +31,14 @@ from typing import Any
 
 import yaml
 
+from jaxarm.errors import ConfigError
+
 __all__ = ["DEFAULTS", "load_config", "apply_overrides", "ConfigError", "ALGOS"]
 
 SB3_ALGOS = ("PPO", "SAC", "TD3")
 SBX_ALGOS = ("sbx.SAC", "sbx.TQC", "sbx.CrossQ", "sbx.PPO", "sbx.TD3")
 JAX_ALGOS = ("jax.PPO", "jax.APG")
 ALGOS = SB3_ALGOS + SBX_ALGOS + JAX_ALGOS
-
-
-class ConfigError(ValueError):
-    """A training config is invalid."""
 
 
 DEFAULTS: dict[str, Any] = {
