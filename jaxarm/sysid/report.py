@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["relative_errors", "torque_rmse", "markdown_table", "plot_convergence", "plot_torques"]
+__all__ = ["relative_errors", "torque_rmse", "markdown_table", "plot_convergence", "plot_torques",
+           "residual_spectrum", "plot_residuals", "plot_residual_spectra"]
 
 
 def relative_errors(estimate, truth, floor: float = 1e-6) -> np.ndarray:
@@ -79,6 +80,87 @@ def plot_torques(path: Path, t, measured, predictions: dict, title: str = "held-
     axes[0, 0].set_title(title)
     axes[0, 0].legend(fontsize=7, ncol=3)
     axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _uniform(t, x):
+    """``x`` (N, n) sampled at the (N,) times ``t`` (possibly uneven), linearly interpolated onto a
+    uniform grid at the median step; returns (grid, values, step)."""
+    t = np.asarray(t, dtype=float)
+    step = float(np.median(np.diff(t)))
+    grid = t[0] + step * np.arange(int(np.floor((t[-1] - t[0]) / step)) + 1)
+    x = np.asarray(x, dtype=float)
+    return grid, np.stack([np.interp(grid, t, x[:, j]) for j in range(x.shape[1])], axis=1), step
+
+
+def residual_spectrum(t, residual, segment: float = 2.0):
+    """Welch power spectral density of torque residuals, per joint.
+
+    Uneven sample times are first interpolated linearly onto a uniform grid at the median step
+    (Welch needs one); ``segment`` is the Welch segment length [s] (Hann window, half overlap).
+
+    Args:
+        t: (N,) times [s]; residual: (N, n) predicted minus measured effort [N m | N].
+
+    Returns:
+        frequencies (F,) [Hz], psd (F, n) [(N m)^2 / Hz].
+    """
+    from scipy.signal import welch
+
+    _, values, step = _uniform(t, residual)
+    per_segment = max(8, min(values.shape[0], int(round(segment / step))))
+    freq, psd = welch(values, fs=1.0 / step, nperseg=per_segment, axis=0, detrend="constant")
+    return freq, psd
+
+
+def plot_residuals(path: Path, t, measured, predictions: dict, title: str = "held-out torque residuals") -> Path:
+    """Residual (predicted minus measured) per joint over time, one line per model."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    measured = np.asarray(measured)
+    n = measured.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.6 * n), sharex=True, squeeze=False)
+    for j in range(n):
+        ax = axes[j, 0]
+        for name, pred in predictions.items():
+            ax.plot(t, np.asarray(pred)[:, j] - measured[:, j], lw=0.7, label=name)
+        ax.axhline(0.0, color="0.5", lw=0.5)
+        ax.set_ylabel(f"res{j + 1}")
+    axes[0, 0].set_title(title)
+    axes[0, 0].legend(fontsize=7, ncol=4)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_residual_spectra(path: Path, t, measured, predictions: dict,
+                          title: str = "held-out residual spectrum (Welch)") -> Path:
+    """Per-joint power spectral density of each model's residual (``residual_spectrum``), log-log."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    measured = np.asarray(measured)
+    n = measured.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(7, 1.6 * n), sharex=True, squeeze=False)
+    for j in range(n):
+        ax = axes[j, 0]
+        for name, pred in predictions.items():
+            freq, psd = residual_spectrum(t, np.asarray(pred)[:, j:j + 1] - measured[:, j:j + 1])
+            ax.loglog(freq[1:], np.maximum(psd[1:, 0], 1e-300), lw=0.8, label=name)
+        ax.set_ylabel(f"PSD{j + 1}")
+    axes[0, 0].set_title(title)
+    axes[0, 0].legend(fontsize=7, ncol=4)
+    axes[-1, 0].set_xlabel("frequency [Hz]")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
