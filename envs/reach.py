@@ -23,6 +23,7 @@ with optional_dependency("envs", "jaxarm.envs.reach"):
 from jaxarm import sim
 from jaxarm.envs import core
 from jaxarm.envs.render import display_available
+from jaxarm.errors import short_repr
 from jaxarm.model_io import load_robot
 from jaxarm.robot import Robot
 
@@ -56,7 +57,7 @@ def resolve_robot(robot: str | Path | Robot) -> Robot:
         return robot
     if isinstance(robot, (str, Path)):
         return load_robot(robot)
-    raise TypeError(f"robot={robot!r} ({type(robot).__name__}); expected a bundled name, a YAML path or a jaxarm.Robot")
+    raise TypeError(f"robot={short_repr(robot)} ({type(robot).__name__}); expected a bundled name, a YAML path or a jaxarm.Robot")
 
 
 def make_core_params(env_name: str, robot, kwargs: dict[str, Any], defaults: dict[str, Any] | None = None):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 import warnings
 from importlib import resources
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 import yaml
 
 from jaxarm._xla import ONE_OFF
+from jaxarm.errors import short_repr
 from jaxarm.inertia_order import YAML_INERTIA_ORDER, inertia6_from_matrix, inertia_matrix_from6
 from jaxarm.joint_ranges import joint_ranges
 from jaxarm.robot import Robot, RobotSpecError
@@ -33,6 +35,8 @@ __all__ = [
     "PhysicalConsistencyWarning",
     "SingularMassMatrixWarning",
     "sample_configurations",
+    "load_yaml",
+    "YAML_ALIAS_BUDGET",
 ]
 
 
@@ -61,6 +65,79 @@ _SYMMETRY_TOL = 1e-9
 _PSD_TOL = 1e-12
 
 
+YAML_ALIAS_BUDGET = 10_000
+"""Most YAML nodes that aliases (``*name``) may add to a document, counted as expanded."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that counts the nodes each alias adds once expanded and stops past a
+    budget: a few hundred bytes of nested aliases (a "billion laughs" document) would otherwise
+    become a structure whose every walk or ``repr`` costs gigabytes."""
+
+    budget = YAML_ALIAS_BUDGET
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._expanded = 0
+        self._sizes: dict[int, int] = {}
+
+    def _size(self, node) -> int:
+        """Nodes of ``node`` with aliases expanded (memoised: linear in the distinct nodes)."""
+        key = id(node)
+        if key not in self._sizes:
+            self._sizes[key] = 1  # a recursive alias counts once while it is being sized
+            if isinstance(node, yaml.SequenceNode):
+                size = 1 + sum(self._size(child) for child in node.value)
+            elif isinstance(node, yaml.MappingNode):
+                size = 1 + sum(self._size(k) + self._size(v) for k, v in node.value)
+            else:
+                size = 1
+            self._sizes[key] = size
+        return self._sizes[key]
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            if event.anchor in self.anchors:
+                self._expanded += self._size(self.anchors[event.anchor])
+                if self._expanded > self.budget:
+                    raise _AliasBudgetExceeded(
+                        f"YAML aliases (*{short_repr(event.anchor, 40)[1:-1]} at line {event.start_mark.line + 1}) "
+                        f"expand to more than {self.budget} nodes; expected a model or config without "
+                        "deeply nested anchors and aliases (a few hundred bytes of them can expand to gigabytes)")
+        return super().compose_node(parent, index)
+
+
+class _AliasBudgetExceeded(yaml.YAMLError):
+    pass
+
+
+def load_yaml(text: str, origin: str, error: type[Exception] = RobotSpecError):
+    """``yaml.safe_load(text)`` with a bounded alias expansion and bounded error messages.
+
+    The one YAML reader of robot models and training configs: no Python objects are built
+    (``SafeLoader``), aliases may add at most ``YAML_ALIAS_BUDGET`` nodes, and a syntax error's
+    message is cut so a hostile one-line file cannot make it huge.
+
+    Args:
+        text: the document.
+        origin: how the message names the source (a path or "bundled model 'rrpr'").
+        error: the exception type to raise (``RobotSpecError``, ``ConfigError``).
+
+    Raises:
+        error: ``"{origin}: not valid YAML: ..."`` or the alias budget's message.
+    """
+    try:
+        return yaml.load(text, Loader=_BoundedLoader)  # noqa: S506 (a SafeLoader subclass)
+    except _AliasBudgetExceeded as err:
+        raise error(f"{origin}: {err}") from None
+    except yaml.YAMLError as err:
+        message = str(err)
+        if len(message) > 600:
+            message = message[:600] + " ..."
+        raise error(f"{origin}: not valid YAML: {message}") from None
+
+
 def _models_dir():
     return resources.files("jaxarm") / "models"
 
@@ -70,50 +147,74 @@ def list_robots() -> list[str]:
     return sorted(p.name[: -len(".yaml")] for p in _models_dir().iterdir() if p.name.endswith(".yaml"))
 
 
+_MODEL_SUFFIXES = (".yaml", ".yml", ".urdf")
+
+
 def load_robot(name_or_path: str | Path, *, check_mass_matrix: bool = True) -> Robot:
     """Load a bundled model by name (``"rrpr"``), a robot YAML file or a URDF file by path.
 
+    A name is looked up only among the bundled models; anything else is read only as an
+    explicit path, never by joining a name onto the models folder (``"../../x"`` does not walk
+    out of it).
+
     Args:
-        name_or_path: a name from ``list_robots()``, a path to a ``.yaml`` file, or a path to a
-            ``.urdf`` file (``jaxarm.load_urdf`` with its default base and tip links).
+        name_or_path: a name from ``list_robots()``; or a path: a ``pathlib.Path``, or a string
+            with a path separator or ending in ``.yaml`` / ``.yml`` / ``.urdf`` (``.urdf``:
+            ``jaxarm.load_urdf`` with its default base and tip links; anything else is read as
+            robot YAML). A file without a suffix in the current folder is ``"./name"``.
         check_mass_matrix: sample D(q) inside the limits and record joints that move
             no inertia (see ``robot_from_dict``).
-    """
-    path = Path(name_or_path)
-    if path.suffix.lower() == ".urdf":
-        from jaxarm.urdf import load_urdf  # the URDF adapter (optional extra: yourdfpy)
 
-        return load_urdf(path, check_mass_matrix=check_mass_matrix)
-    if not path.suffix and not path.exists():
-        bundled = _models_dir() / f"{name_or_path}.yaml"
-        if not bundled.is_file():
+    Raises:
+        RobotSpecError: an unknown name (listing the bundled ones), a path that is not a file,
+            invalid YAML (or aliases past ``YAML_ALIAS_BUDGET``), or an invalid model.
+    """
+    if not isinstance(name_or_path, (str, Path)):
+        raise RobotSpecError(f"load_robot: name_or_path = {short_repr(name_or_path)} "
+                             f"({type(name_or_path).__name__}); expected a bundled name from "
+                             f"{list_robots()} or a path (str or pathlib.Path)")
+    text_form = str(name_or_path)
+    path = Path(name_or_path)
+    is_path = (isinstance(name_or_path, Path) or path.suffix.lower() in _MODEL_SUFFIXES
+               or "/" in text_form or (os.sep != "/" and os.sep in text_form)
+               or (os.altsep is not None and os.altsep in text_form))
+    if not is_path:
+        if text_form not in list_robots():
             raise RobotSpecError(
-                f"unknown robot {str(name_or_path)!r}: not a bundled model "
-                f"(choose from {list_robots()}) and not a file"
-            )
-        text, origin = bundled.read_text(), f"bundled model {name_or_path!r}"
+                f"unknown robot {short_repr(text_form)}: not a bundled model (choose from {list_robots()}); "
+                "a file is read only as a path (ending in .yaml, .yml or .urdf, or containing a '/')")
+        bundled = _models_dir() / f"{text_form}.yaml"
+        text, origin = bundled.read_text(), f"bundled model {text_form!r}"
     else:
         if not path.is_file():
-            raise RobotSpecError(f"robot file {str(path)!r} does not exist")
-        text, origin = path.read_text(), str(path)
-    try:
-        spec = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise RobotSpecError(f"{origin}: not valid YAML: {err}") from err
+            raise RobotSpecError(
+                f"robot file {short_repr(text_form)} does not exist (or is not a file); expected a path to "
+                f"a robot YAML or URDF file, or a bundled model name from {list_robots()}")
+        if path.suffix.lower() == ".urdf":
+            from jaxarm.urdf import load_urdf  # the URDF adapter (optional extra: yourdfpy)
+
+            return load_urdf(path, check_mass_matrix=check_mass_matrix)
+        origin = short_repr(str(path))[1:-1]
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as err:
+            raise RobotSpecError(f"robot file {origin}: cannot be read as text ({type(err).__name__}); "
+                                 "expected a robot YAML file") from None
+    spec = load_yaml(text, origin, RobotSpecError)
     return robot_from_dict(spec, check_mass_matrix=check_mass_matrix, origin=origin)
 
 
 def _fail(origin, field, value, expected):
-    raise RobotSpecError(f"{origin}: {field} = {value!r}: expected {expected}")
+    raise RobotSpecError(f"{origin}: {field} = {short_repr(value)}: expected {expected}")
 
 
 def _check_keys(origin, field, mapping, allowed, required=()):
     if not isinstance(mapping, Mapping):
         _fail(origin, field, mapping, "a mapping")
-    unknown = sorted(set(mapping) - set(allowed))
+    unknown = sorted((k for k in mapping if k not in allowed), key=str)
     if unknown:
         raise RobotSpecError(
-            f"{origin}: {field} has unknown key(s) {unknown}; allowed keys are {sorted(allowed)}"
+            f"{origin}: {field} has unknown key(s) {short_repr(unknown)}; allowed keys are {sorted(allowed)}"
         )
     missing = sorted(set(required) - set(mapping))
     if missing:
@@ -164,7 +265,7 @@ def _check_psd(origin, field, matrix, value):
     eig = np.linalg.eigvalsh(matrix)
     if eig.min() < -_PSD_TOL * max(1.0, float(np.abs(eig).max())):
         raise RobotSpecError(
-            f"{origin}: {field} = {value!r} must be symmetric positive semi-definite; "
+            f"{origin}: {field} = {short_repr(value)} must be symmetric positive semi-definite; "
             f"got eigenvalues {eig.tolist()}"
         )
     return eig
@@ -347,6 +448,9 @@ def robot_from_dict(spec: Mapping[str, Any], *, check_mass_matrix: bool = True,
     Raises:
         RobotSpecError: on any schema or value error, naming the field and value.
     """
+    if not isinstance(spec, Mapping):  # the type only: a file read by mistake is not echoed
+        raise RobotSpecError(f"{origin}: the model is a {type(spec).__name__}; expected a mapping "
+                             "with a 'links' list (docs/robot-yaml.md)")
     _check_keys(origin, "robot", spec, _TOP_KEYS, _REQUIRED_TOP)
     links = spec["links"]
     if not isinstance(links, (list, tuple)) or not links:
@@ -425,7 +529,7 @@ def _record_singular_joints(robot: Robot, origin: str) -> Robot:
             joints = tuple(int(j) for j in np.flatnonzero(np.abs(vecs[:, 0]) > 1e-3))
         names = ", ".join(f"joint {j + 1}" for j in joints)
         warnings.warn(
-            f"{origin}: the mass matrix D(q) of robot {robot.name!r} is singular at every "
+            f"{origin}: the mass matrix D(q) of robot {short_repr(robot.name)} is singular at every "
             f"sampled configuration ({names} moves no inertia; smallest eigenvalue "
             f"{eig_min.max():.3g}). D, C and g evaluate, but forward dynamics and simulation "
             "will raise SingularMassMatrixError.",
