@@ -1,6 +1,7 @@
 """Logs: CSV/NPZ round trip, bad files rejected with the documented errors, Savitzky-Golay
 derivatives against closed forms, excitation inside the limits, stable simulated tracking."""
 
+import re
 import warnings
 
 import numpy as np
@@ -91,9 +92,13 @@ def test_wrong_joint_count_and_partial_rates(tmp_path):
     path = save_log(tmp_path / "a.npz", _log(n=3))
     with pytest.raises(LogFormatError, match="the log has 3 joints.*the robot has 4"):
         load_log(path, dof=4)
-    np.savez(tmp_path / "b.npz", t=np.arange(3.0), q=np.zeros((3, 1)), qd=np.zeros((3, 1)), tau=np.zeros((3, 1)))
-    with pytest.raises(LogFormatError, match="has qd but not qdd"):
-        load_log(tmp_path / "b.npz")
+    # qd without qdd is what most arms log (the Panda's): read, qdd is left to the filter; qdd without qd is not.
+    np.savez(tmp_path / "b.npz", t=np.arange(3.0), q=np.zeros((3, 1)), qd=np.ones((3, 1)), tau=np.zeros((3, 1)))
+    back = load_log(tmp_path / "b.npz")
+    assert back.qdd is None and np.all(back.qd == 1.0)
+    np.savez(tmp_path / "b2.npz", t=np.arange(3.0), q=np.zeros((3, 1)), qdd=np.zeros((3, 1)), tau=np.zeros((3, 1)))
+    with pytest.raises(LogFormatError, match="has qdd but not qd"):
+        load_log(tmp_path / "b2.npz")
     (tmp_path / "c.txt").write_text("t,q1,tau1\n")
     with pytest.raises(LogFormatError, match="unknown log format"):
         load_log(tmp_path / "c.txt")
@@ -111,8 +116,8 @@ def test_savitzky_golay_derivatives_match_closed_form():
     inner = slice(200, -200)
     assert np.sqrt(np.mean((qd - qd_true)[inner] ** 2)) < 2e-3 * w
     assert np.sqrt(np.mean((qdd - qdd_true)[inner] ** 2)) < 1e-2 * w**2
-    with pytest.raises(ValueError, match="uniformly spaced"):
-        estimate_derivatives(np.r_[t[:-1], t[-1] + 0.5], q, window=401)
+    with pytest.raises(ValueError, match="strictly increase"):
+        estimate_derivatives(np.r_[t[:-1], t[-2]], q, window=401)
 
 
 @pytest.mark.parametrize("name", ["planar2"])
@@ -216,17 +221,21 @@ def test_sysid_simulations_refuse_an_unknown_dynamics_by_name():
         simulated_instruments(robot, None, None, traj, t, lambda d: d, dynamics="rows")
 
 
-def test_unevenly_spaced_time_is_caught_at_load_in_plain_numbers(tmp_path):
-    """The filter, the simulator and the shooting fit assume one fixed step: a log with a
-    dropped or jittered sample fails at load, naming the first irregular step without numpy
-    reprs (``np.float64(...)``)."""
+def test_unevenly_spaced_time_is_read_and_named_in_plain_numbers(tmp_path):
+    """Real arms log with jitter: a log with a dropped or jittered sample loads (the filters work on
+    the true time axis, docs/sysid-logs.md), and ``uneven_steps`` names the first irregular step
+    without numpy reprs (``np.float64(...)``) for the code that needs one fixed step."""
+    from jaxarm.sysid.data import uneven_steps
+
     t = 0.01 * np.arange(8)
     t[5:] += 0.005  # one step of 15 ms among 10 ms steps
     rows = [[x, 0.0, 0.0] for x in t]
     path = _write_csv(tmp_path / "a.csv", ["t", "q1", "tau1"], rows)
-    with pytest.raises(LogFormatError, match=r"not uniformly spaced: steps range from 0.01 to 0.015 s .*"
-                                             r"first at row 4: t\[5\] - t\[4\] = 0.055 - 0.04 = 0.015 s") as err:
-        load_log(path)
-    assert "np." not in str(err.value) and "float64" not in str(err.value)
+    np.testing.assert_array_equal(load_log(path).t, t)
+    message = uneven_steps(t)
+    assert re.search(r"not uniformly spaced: steps range from 0.01 to 0.015 s .*"
+                     r"first at row 4: t\[5\] - t\[4\] = 0.055 - 0.04 = 0.015 s", message), message
+    assert "np." not in message and "float64" not in message
     # Printing round-off (CSV with 17 significant digits) is not unevenness.
-    assert load_log(save_log(tmp_path / "b.csv", _log(count=200)), dof=2).t.shape == (200,)
+    back = load_log(save_log(tmp_path / "b.csv", _log(count=200)), dof=2)
+    assert back.t.shape == (200,) and uneven_steps(back.t) is None

@@ -1,36 +1,49 @@
-"""Identification data: synthetic generation, CSV/NPZ logs, and derivative estimation.
+"""Identification data: synthetic generation, joint-log checks, and derivative estimation.
 
-Log format (CSV with a header row, or NPZ):
+Logs are read by ``jaxarm.sysid.readers.read_log`` (CSV, NPZ, one-value-per-line text, ROS 2 bags
+and MCAP files; ``docs/sysid-logs.md`` gives every format and key); ``load_log`` is its path-only
+form, kept for the CSV/NPZ layout:
 
 * CSV columns ``t, q1..qn, [qd1..qdn], [qdd1..qddn], tau1..taun`` (any column order, extra
   columns ignored). ``t`` in seconds, strictly increasing; ``q`` in rad (revolute) or m
-  (prismatic); ``tau`` in N m or N. Velocities and accelerations are optional, but all of a
-  group or none.
+  (prismatic); ``tau`` in N m or N. Velocities and accelerations are optional: qd alone (what
+  most arms report), qd and qdd, or neither; qdd without qd is refused.
 * NPZ arrays ``t`` (N,), ``q`` (N, n), optional ``qd`` (N, n) and ``qdd`` (N, n), ``tau`` (N, n).
 
-``load_log`` raises ``LogFormatError`` (a ``ValueError``) naming the file and the problem:
-a missing column/array, a non-finite value (with its row and column), time that does not
-strictly increase (with the first offending row), time that is not uniformly spaced (every step
-within ``STEP_RTOL`` = 1e-6 of the median; the first irregular step, in plain numbers), arrays of
-mismatched lengths, or a joint count that differs from the robot's.
+Every reader ends in one check (``_validated_log``), which raises ``LogFormatError`` (a
+``ValueError``) naming the file and the problem: mismatched shapes or lengths, a joint count
+that differs from the robot's, a non-finite value (with its row and joint), or time that does
+not strictly increase (with the first offending row). Time need not be uniformly spaced: real
+arms log with jitter (the Panda log of Gaz et al. 2019 steps from 0.7 to 8.8 ms), and the filters
+below work on the true time axis. ``uneven_steps`` still says whether a log is uniform, for the
+code that needs one fixed step (the simulator, the shooting fit): ``resample`` gives it one.
 
-When velocities/accelerations are absent, ``estimate_derivatives`` fits a local polynomial of
-degree ``polyorder`` over a centred window of ``window`` samples at every sample and
-differentiates it (Savitzky & Golay 1964; ``scipy.signal.savgol_filter``). The filter is
-symmetric (zero phase: no time lag, which matters because a lag between q, qdd and tau biases
-the inertial estimates). It is exact for polynomials of degree <= polyorder, attenuates
+Derivatives (``local_polynomial``, ``estimate_derivatives``, ``with_derivatives``): at every
+sample, the polynomial of degree ``polyorder`` that fits the ``window`` samples centred on it
+(least squares, in those samples' own times) is differentiated at the sample's own time. On
+uniformly spaced time this is the Savitzky-Golay filter (Savitzky & Golay 1964), computed by
+``scipy.signal.savgol_filter``; on uneven time it is the same estimator with each window's design
+matrix built from its real times (local polynomial regression with a uniform kernel, Fan &
+Gijbels 1996, "Local Polynomial Modelling and Its Applications", ch. 3). The filter is symmetric
+in samples (zero phase on uniform time: no lag between q, qdd and tau, which would bias the
+inertial estimates), exact for polynomials of degree <= polyorder on any time axis, attenuates
 content above roughly ``(polyorder + 1) / (3.2 window dt)`` Hz (Schafer 2011, "What is a
-Savitzky-Golay filter?", IEEE Signal Processing Magazine), and amplifies white encoder noise
-of std ``sigma`` into qdd noise of order ``sigma / (window^2.5 dt^2)`` times a constant of a few
-units to a few tens; the same filter is applied to ``tau`` when ``filter_torque`` is set, so that
-torque and accelerations share its (small) amplitude distortion. ``docs/sysid.md`` quotes the
-accuracy it reaches on the shipped configs.
+Savitzky-Golay filter?", IEEE Signal Processing Magazine), and amplifies white encoder noise of
+std ``sigma`` into qdd noise of order ``sigma / (window^2.5 dt^2)`` times a constant of a few units
+to a few tens; the same filter is applied to ``tau`` when ``filter_torque`` is set, so that torque
+and accelerations share its (small) amplitude distortion. When a log carries qd but not qdd, the
+logged qd is used: it is smoothed by the same filter and differentiated once for qdd (one
+differentiation fewer than from q, so less noise). ``docs/sysid.md`` quotes the accuracy on the
+shipped configs, ``docs/sysid-logs.md`` the cost of uneven time.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import math
+import reprlib
+from collections.abc import Sequence
 from pathlib import Path
 
 import jax
@@ -51,13 +64,19 @@ __all__ = [
     "closed_loop_log",
     "load_log",
     "save_log",
+    "local_polynomial",
     "estimate_derivatives",
     "with_derivatives",
+    "prepare_logs",
+    "resample",
+    "RESAMPLE_METHODS",
+    "split_blocks",
+    "time_slice",
 ]
 
 
 class LogFormatError(ValueError):
-    """A joint log (CSV/NPZ) is missing data or holds invalid values."""
+    """A joint log is missing data, holds invalid values, or cannot be read as its format."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,10 +84,11 @@ class SysIdData:
     """A joint log.
 
     Attributes:
-        t: (N,) times [s]
+        t: (N,) times [s], strictly increasing (not necessarily uniformly spaced)
         q: (N, n) joint positions [rad | m]
         tau: (N, n) joint efforts [N m | N]
         qd, qdd: (N, n) velocities / accelerations, or None when not logged
+        source: where the log came from (a file, a topic), for messages; "" when made in memory
     """
 
     t: np.ndarray
@@ -76,6 +96,7 @@ class SysIdData:
     tau: np.ndarray
     qd: np.ndarray | None = None
     qdd: np.ndarray | None = None
+    source: str = ""
 
     @property
     def dof(self) -> int:
@@ -84,11 +105,11 @@ class SysIdData:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
-    def slice(self, start: int, stop: int) -> "SysIdData":
-        """Samples ``start:stop``."""
-        cut = lambda x: None if x is None else x[start:stop]
-        return SysIdData(t=self.t[start:stop], q=self.q[start:stop], tau=self.tau[start:stop],
-                         qd=cut(self.qd), qdd=cut(self.qdd))
+    def slice(self, start: int, stop: int, step: int | None = None) -> "SysIdData":
+        """Samples ``start:stop:step`` (``source`` kept)."""
+        cut = lambda x: None if x is None else x[start:stop:step]
+        return SysIdData(t=self.t[start:stop:step], q=self.q[start:stop:step], tau=self.tau[start:stop:step],
+                         qd=cut(self.qd), qdd=cut(self.qdd), source=self.source)
 
 
 def _tracking_rollout(robot, traj, t, dt, kp, kd, integrator, substeps, controller=None, dynamics="reference"):
@@ -268,7 +289,16 @@ def add_measurement_noise(clean: SysIdData, *, encoder_noise: float, torque_nois
     return SysIdData(t=clean.t, q=noisy_q, tau=noisy_tau), tau_std
 
 
-def _check_arrays(origin, t, q, tau, qd, qdd, dof):
+def _name(data: SysIdData, fallback: str = "the log") -> str:
+    return data.source or fallback
+
+
+def _validated_log(origin, t, q, tau, qd=None, qdd=None, dof=None) -> SysIdData:
+    """The checked ``SysIdData`` (``source=origin``) of arrays read from ``origin`` (module docstring).
+
+    Raises:
+        LogFormatError: naming ``origin``, the array and the first offending entry.
+    """
     arrays = {"t": t, "q": q, "tau": tau, "qd": qd, "qdd": qdd}
     if t.ndim != 1:
         raise LogFormatError(f"{origin}: t has shape {t.shape}; expected (N,)")
@@ -299,15 +329,16 @@ def _check_arrays(origin, t, q, tau, qd, qdd, dof):
     steps = np.diff(t)
     if np.any(steps <= 0):
         k = int(np.flatnonzero(steps <= 0)[0])
-        raise LogFormatError(f"{origin}: time must strictly increase; t[{k + 1}] = {float(t[k + 1])!r} "
-                             f"follows t[{k}] = {float(t[k])!r}")
-    irregular = uneven_steps(t)
-    if irregular is not None:
-        raise LogFormatError(f"{origin}: {irregular}")
+        what = "repeats" if steps[k] == 0 else "follows"
+        raise LogFormatError(f"{origin}: time must strictly increase; t[{k + 1}] = {float(t[k + 1])!r} {what} "
+                             f"t[{k}] = {float(t[k])!r}")
+    if qdd is not None and qd is None:
+        raise LogFormatError(f"{origin}: log has qdd but not qd; give qd (with or without qdd), or neither")
+    return SysIdData(t=t, q=q, tau=tau, qd=qd, qdd=qdd, source=str(origin))
 
 
-# Relative tolerance on the sample interval: the derivative filter, the simulator and the
-# shooting fit all assume one fixed step.
+# Relative tolerance on the sample interval below which a log counts as uniformly spaced (its
+# derivatives then come from scipy's Savitzky-Golay filter, and a fixed-step simulation can run on it).
 STEP_RTOL = 1e-6
 
 
@@ -322,79 +353,23 @@ def uneven_steps(t) -> str | None:
     k = int(bad[0])
     return (f"time is not uniformly spaced: steps range from {float(steps.min()):.9g} to {float(steps.max()):.9g} s "
             f"(median {dt:.9g} s; {bad.size} step(s) off it by more than {STEP_RTOL:g} relative), first at row {k}: "
-            f"t[{k + 1}] - t[{k}] = {float(t[k + 1]):.9g} - {float(t[k]):.9g} = {float(steps[k]):.9g} s; "
-            "resample the log to a fixed rate")
-
-
-def _csv_arrays(path):
-    with open(path, newline="") as handle:
-        reader = csv.reader(handle)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise LogFormatError(f"{path}: empty file; expected a header row t, q1..qn, tau1..taun") from None
-        rows = []
-        for number, row in enumerate(reader, start=2):
-            if not row:
-                continue
-            if len(row) != len(header):
-                raise LogFormatError(f"{path}: line {number} has {len(row)} fields; the header has {len(header)} "
-                                     "(mismatched lengths)")
-            try:
-                rows.append([float(x) if x.strip() else np.nan for x in row])
-            except ValueError as err:
-                raise LogFormatError(f"{path}: line {number}: {err}") from None
-    data = np.array(rows, dtype=np.float64).reshape(-1, len(header))
-    columns = {name: data[:, k] for k, name in enumerate(header)}
-
-    def group(prefix, required):
-        keys = sorted((k for k in columns if k.startswith(prefix) and k[len(prefix):].isdigit()),
-                      key=lambda k: int(k[len(prefix):]))
-        if not keys:
-            if required:
-                raise LogFormatError(f"{path}: no {prefix}1..{prefix}n columns; header is {header} "
-                                     f"(expected t, q1..qn, [qd1..qdn], [qdd1..qddn], tau1..taun)")
-            return None
-        expected = [f"{prefix}{j + 1}" for j in range(len(keys))]
-        if keys != expected:
-            raise LogFormatError(f"{path}: columns {keys} are not {expected}: a joint column is missing")
-        return np.stack([columns[k] for k in keys], axis=1)
-
-    if "t" not in columns:
-        raise LogFormatError(f"{path}: no 't' column; header is {header}")
-    return columns["t"], group("q", True), group("tau", True), group("qd", False), group("qdd", False)
+            f"t[{k + 1}] - t[{k}] = {float(t[k + 1]):.9g} - {float(t[k]):.9g} = {float(steps[k]):.9g} s")
 
 
 def load_log(path: str | Path, dof: int | None = None) -> SysIdData:
-    """Read a CSV or NPZ joint log (module docstring), validating it.
+    """Read a joint log from a path, validating it: ``readers.read_log(path, dof)``.
 
     Args:
-        path: ``.csv`` or ``.npz`` file.
+        path: ``.csv`` or ``.npz`` file (module docstring), or a ROS 2 bag (directory, ``.mcap``,
+            ``.db3``) with ``sensor_msgs/msg/JointState`` on ``/joint_states`` (``read_log``).
         dof: expected joint count (the robot's), or None.
 
     Raises:
         LogFormatError: with the file, the problem and the offending value.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise LogFormatError(f"{path}: no such log file")
-    if path.suffix.lower() == ".csv":
-        t, q, tau, qd, qdd = _csv_arrays(path)
-    elif path.suffix.lower() == ".npz":
-        with np.load(path) as archive:
-            missing = [k for k in ("t", "q", "tau") if k not in archive.files]
-            if missing:
-                raise LogFormatError(f"{path}: missing array(s) {missing}; it holds {archive.files} "
-                                     "(expected t, q, [qd], [qdd], tau)")
-            get = lambda k: np.asarray(archive[k], dtype=np.float64) if k in archive.files else None
-            t, q, tau, qd, qdd = get("t"), get("q"), get("tau"), get("qd"), get("qdd")
-    else:
-        raise LogFormatError(f"{path}: unknown log format {path.suffix!r}; expected .csv or .npz")
-    _check_arrays(str(path), t, q, tau, qd, qdd, dof)
-    if (qd is None) != (qdd is None):
-        raise LogFormatError(f"{path}: log has {'qd' if qd is not None else 'qdd'} but not "
-                             f"{'qdd' if qd is not None else 'qd'}; give both or neither")
-    return SysIdData(t=t, q=q, tau=tau, qd=qd, qdd=qdd)
+    from jaxarm.sysid.readers import read_log
+
+    return read_log(path, dof)
 
 
 def save_log(path: str | Path, data: SysIdData) -> Path:
@@ -414,45 +389,279 @@ def save_log(path: str | Path, data: SysIdData) -> Path:
     return path
 
 
-def estimate_derivatives(t: np.ndarray, q: np.ndarray, window: int = 31, polyorder: int = 4):
-    """Zero-phase Savitzky-Golay smoothing and differentiation (module docstring).
+# ---------------------------------------------------------------- derivatives on the true time axis
+
+_CHUNK_ELEMENTS = 1 << 22  # design-matrix entries built at once (32 MiB of float64): bounds memory on long logs
+
+
+def _check_window(caller, n, window, polyorder):
+    if window % 2 == 0 or window <= polyorder or polyorder < 0:
+        raise ValueError(f"{caller}: window={window} must be odd and > polyorder={polyorder} >= 0")
+    if n < window:
+        raise ValueError(f"{caller}: {n} samples < window={window}")
+
+
+def local_polynomial(t, x, window: int, polyorder: int, derivatives: Sequence[int] = (0, 1, 2)):
+    """Local polynomial least squares on the true time axis, differentiated at each sample's own time.
+
+    For sample ``i`` the window is the ``window`` samples centred on it (the first or last
+    ``window`` samples within ``window // 2`` of an end); the degree-``polyorder`` polynomial that
+    fits them in their times ``t`` is differentiated ``d`` times at ``t[i]``. On uniform time this
+    equals ``scipy.signal.savgol_filter(x, window, polyorder, deriv=d, delta=dt, mode="interp")``
+    to round-off; on uneven time each window gets its own design matrix (module docstring). Built
+    vectorised, a chunk of windows at a time: each window's Vandermonde matrix in its times scaled
+    to [-1, 1] (so its normal equations stay well conditioned), one batched solve, so N = 20 000
+    with a 51-sample window takes a fraction of a second.
 
     Args:
-        t: (N,) uniformly spaced times [s]; q: (N, n) positions.
+        t: (N,) strictly increasing times [s]; x: (N,) or (N, ...) samples.
+        window: odd number of samples > polyorder; polyorder: degree >= 0.
+        derivatives: the orders ``d`` to return, each in 0..polyorder.
+
+    Returns:
+        a tuple with one array shaped like ``x`` per order, in ``x``'s units per s^d.
+
+    Raises:
+        ValueError: a bad window, order, or time axis (named).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    if t.ndim != 1 or x.shape[:1] != t.shape:
+        raise ValueError(f"local_polynomial: t has shape {t.shape} and x {x.shape}; expected (N,) and (N, ...)")
+    _check_window("local_polynomial", t.shape[0], window, polyorder)
+    orders = [int(d) for d in derivatives]
+    if any(not 0 <= d <= polyorder for d in orders):
+        raise ValueError(f"local_polynomial: derivatives={orders}; each must be in 0..polyorder={polyorder}")
+    steps = np.diff(t)
+    if np.any(~np.isfinite(t)) or np.any(steps <= 0):
+        raise ValueError("local_polynomial: t must be finite and strictly increasing")
+    flat = x.reshape(x.shape[0], -1)
+    n, half, powers = t.shape[0], window // 2, np.arange(polyorder + 1)
+    starts = np.clip(np.arange(n) - half, 0, n - window)
+    falling = {d: np.array([math.perm(k, d) for k in powers], dtype=np.float64) for d in orders}  # k!/(k-d)!
+    out = [np.empty_like(flat) for _ in orders]
+    chunk = max(1, _CHUNK_ELEMENTS // (window * (polyorder + 1)))
+    for lo in range(0, n, chunk):
+        rows = np.arange(lo, min(n, lo + chunk))
+        index = starts[rows, None] + np.arange(window)[None, :]
+        centre = t[starts[rows] + half]
+        u = t[index] - centre[:, None]
+        scale = np.max(np.abs(u), axis=1)                      # each window's half-span: u / scale in [-1, 1]
+        scale = np.where(scale > 0, scale, 1.0)                 # a one-sample window
+        u = u / scale[:, None]
+        vander = np.empty((rows.size, polyorder + 1, window))  # (C, p+1, W): row k holds u^k
+        vander[:, 0] = 1.0
+        for k in range(1, polyorder + 1):
+            np.multiply(vander[:, k - 1], u, out=vander[:, k])
+        gram = vander @ np.swapaxes(vander, 1, 2)               # normal equations, well conditioned on [-1, 1]
+        coef = np.linalg.solve(gram, vander @ flat[index])      # (C, p+1, m)
+        e = (t[rows] - centre) / scale                          # where each sample sits in its window
+        for slot, d in enumerate(orders):
+            at = falling[d] * e[:, None] ** np.maximum(powers - d, 0)   # d-th derivative of the monomials at e
+            out[slot][rows] = np.einsum("ck,ckm->cm", at, coef) / scale[:, None] ** d
+    return tuple(o.reshape(x.shape) for o in out)
+
+
+def _filtered(t, x, window, polyorder, derivatives):
+    """``local_polynomial`` of ``x``, computed by scipy's Savitzky-Golay filter when ``t`` is uniform."""
+    if uneven_steps(t) is None:
+        from scipy.signal import savgol_filter
+
+        dt = float(np.mean(np.diff(t)))
+        return tuple(savgol_filter(x, window, polyorder, deriv=d, delta=dt, axis=0, mode="interp")
+                     for d in derivatives)
+    return local_polynomial(t, x, window, polyorder, derivatives)
+
+
+def estimate_derivatives(t: np.ndarray, q: np.ndarray, window: int = 31, polyorder: int = 4):
+    """Smoothed positions and their first two derivatives by the local polynomial filter (module docstring).
+
+    Args:
+        t: (N,) strictly increasing times [s] (uniform or not); q: (N, n) positions.
         window: odd window length in samples; polyorder: local polynomial degree (< window).
 
     Returns:
         q_smooth, qd, qdd: each (N, n).
-    """
-    from scipy.signal import savgol_filter
 
-    if window % 2 == 0 or window <= polyorder:
-        raise ValueError(f"estimate_derivatives: window={window} must be odd and > polyorder={polyorder}")
-    if q.shape[0] < window:
-        raise ValueError(f"estimate_derivatives: {q.shape[0]} samples < window={window}")
-    irregular = uneven_steps(t)
-    if irregular is not None:
-        raise ValueError(f"estimate_derivatives: {irregular}")
-    dt = float(np.mean(np.diff(t)))
-    smooth = lambda x, d: savgol_filter(x, window, polyorder, deriv=d, delta=dt, axis=0, mode="interp")
-    return smooth(q, 0), smooth(q, 1), smooth(q, 2)
+    Raises:
+        ValueError: a bad window, or time that does not strictly increase.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    _check_window("estimate_derivatives", q.shape[0], window, polyorder)
+    if np.any(np.diff(t) <= 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        raise ValueError(f"estimate_derivatives: time must strictly increase; t[{k + 1}] = {float(t[k + 1])!r} "
+                         f"after t[{k}] = {float(t[k])!r}")
+    return _filtered(t, q, window, polyorder, (0, 1, 2))
+
+
+DERIVATIVES_FROM = ("auto", "position", "velocity")
 
 
 def with_derivatives(data: SysIdData, window: int = 31, polyorder: int = 4,
-                     filter_torque: bool = True, trim: bool = True) -> SysIdData:
-    """A log with qd, qdd estimated by ``estimate_derivatives`` (q smoothed too).
+                     filter_torque: bool = True, trim: bool = True, *, derivatives_from: str = "auto") -> SysIdData:
+    """A log with qd, qdd estimated by the local polynomial filter (q smoothed too).
 
     Args:
         filter_torque: smooth tau with the same filter (parallel filtering keeps tau and the
             regressor consistent).
         trim: drop ``window // 2`` samples at each end, where the fit is one-sided.
-    """
-    from scipy.signal import savgol_filter
+        derivatives_from: ``"position"``: qd, qdd from q (any logged qd, qdd ignored);
+            ``"velocity"``: the logged qd smoothed, qdd its derivative (needs qd);
+            ``"auto"`` (default): ``"velocity"`` when the log has qd but not qdd, else ``"position"``.
 
-    q, qd, qdd = estimate_derivatives(data.t, data.q, window, polyorder)
-    tau = savgol_filter(data.tau, window, polyorder, axis=0, mode="interp") if filter_torque else data.tau
-    out = SysIdData(t=data.t, q=q, tau=tau, qd=qd, qdd=qdd)
+    Raises:
+        ValueError: a bad window or ``derivatives_from``, or ``"velocity"`` without a logged qd.
+    """
+    if derivatives_from not in DERIVATIVES_FROM:
+        raise ValueError(f"with_derivatives: derivatives_from={derivatives_from!r}; expected one of "
+                         f"{list(DERIVATIVES_FROM)}")
+    use = derivatives_from
+    if use == "auto":
+        use = "velocity" if data.qd is not None and data.qdd is None else "position"
+    if use == "velocity" and data.qd is None:
+        raise ValueError(f"with_derivatives: derivatives_from='velocity' but {_name(data)} has no logged qd")
+    if use == "position":
+        q, qd, qdd = estimate_derivatives(data.t, data.q, window, polyorder)
+    else:
+        _check_window("with_derivatives", len(data), window, polyorder)
+        (q,) = _filtered(data.t, data.q, window, polyorder, (0,))
+        qd, qdd = _filtered(data.t, data.qd, window, polyorder, (0, 1))
+    tau = _filtered(data.t, data.tau, window, polyorder, (0,))[0] if filter_torque else data.tau
+    out = SysIdData(t=data.t, q=q, tau=tau, qd=qd, qdd=qdd, source=data.source)
     if trim:
         half = window // 2
         out = out.slice(half, len(out) - half)
     return out
+
+
+def prepare_logs(logs: Sequence[SysIdData], *, window: int = 31, polyorder: int = 4, decimate: int = 1,
+                 filter_torque: bool = True, trim: bool = True) -> list[SysIdData]:
+    """Every log ready for the regressor, each filtered on its own (no filter runs across a seam).
+
+    Per log: with qd and qdd logged, they are used as they are (no filter, no trim); otherwise
+    ``with_derivatives`` (qd, qdd from the logged qd when there is one, else from q; ``tau``
+    filtered when ``filter_torque``; ``trim`` drops the one-sided ends). Then every
+    ``decimate``-th sample. Fit on ``np.concatenate`` of the results' rows: each row of the
+    regressor depends on one log only.
+
+    Args:
+        logs: the logs (uneven time allowed); window, polyorder, filter_torque, trim: the
+            filter (``with_derivatives``); decimate: keep every ``decimate``-th sample (>= 1).
+
+    Returns:
+        one prepared ``SysIdData`` per log, in order, each with qd and qdd.
+
+    Raises:
+        ValueError: naming the log (index and source) that is too short for the filter, or that
+            keeps fewer than 2 samples.
+    """
+    if int(decimate) < 1:
+        raise ValueError(f"prepare_logs: decimate={decimate!r}; expected an integer >= 1")
+    out = []
+    for k, log in enumerate(logs):
+        label = f"log {k}" + (f" ({log.source})" if log.source else "")
+        if log.qd is not None and log.qdd is not None:
+            ready = log
+        else:
+            try:
+                ready = with_derivatives(log, window, polyorder, filter_torque=filter_torque, trim=trim)
+            except ValueError as err:
+                raise ValueError(f"prepare_logs: {label}: {err}") from None
+        ready = ready.slice(None, None, int(decimate))
+        if len(ready) < 2:
+            raise ValueError(f"prepare_logs: {label} keeps {len(ready)} sample(s) after the filter's trim and "
+                             f"decimate={decimate}; expected at least 2")
+        out.append(ready)
+    return out
+
+
+# ---------------------------------------------------------------- resampling and time blocks
+
+RESAMPLE_METHODS = ("linear", "cubic")
+
+
+def resample(data: SysIdData, rate: float, method: str = "cubic") -> SysIdData:
+    """The log interpolated onto the uniform grid ``t[0] + k / rate`` within ``[t[0], t[-1]]``.
+
+    For code that needs one fixed step (the simulation-error fit, ``free_simulation``).
+    Every logged channel (q, qd, qdd, tau) is interpolated by ``method``, column by column:
+
+    * ``"linear"``: piecewise linear (``numpy.interp``); error <= h^2 max|x''| / 8 over a step h.
+    * ``"cubic"`` (default): the not-a-knot cubic spline through the samples
+      (``scipy.interpolate.CubicSpline``); error O(h^4 max|x''''|), C2-continuous, so
+      derivatives taken afterwards are not kinked at the samples.
+
+    Interpolation does not filter: measurement noise passes through (coloured where samples are
+    sparse), and a ``rate`` below the log's own rate aliases content above the new Nyquist rate,
+    so resample at or above the log's median rate and low-pass (``with_derivatives``, decimate)
+    after. ``docs/sysid-logs.md`` compares this route with filtering on the true time axis.
+
+    Args:
+        rate: the grid's rate [Hz] (> 0); method: one of ``RESAMPLE_METHODS``.
+
+    Returns:
+        ``SysIdData`` on the uniform grid (``source`` kept).
+
+    Raises:
+        ValueError: a bad rate or method.
+    """
+    if method not in RESAMPLE_METHODS:
+        raise ValueError(f"resample: method={method!r}; expected one of {list(RESAMPLE_METHODS)}")
+    if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+        raise ValueError(f"resample: rate={rate!r}; expected a finite rate > 0 [Hz]")
+    t = np.asarray(data.t, dtype=np.float64)
+    count = int(np.floor((t[-1] - t[0]) * rate * (1 + 1e-12))) + 1
+    grid = t[0] + np.arange(count) / rate
+    grid = grid[grid <= t[-1]]
+    if method == "linear":
+        interp = lambda x: np.stack([np.interp(grid, t, x[:, j]) for j in range(x.shape[1])], axis=1)
+    else:
+        from scipy.interpolate import CubicSpline
+
+        interp = lambda x: CubicSpline(t, x, axis=0, bc_type="not-a-knot")(grid)
+    opt = lambda x: None if x is None else interp(x)
+    return SysIdData(t=grid, q=interp(data.q), tau=interp(data.tau), qd=opt(data.qd), qdd=opt(data.qdd),
+                     source=data.source)
+
+
+def time_slice(data: SysIdData, start: float | None = None, stop: float | None = None) -> SysIdData:
+    """The samples with ``start <= t < stop``, in the log's own time [s] (``None``: that end open).
+
+    Raises:
+        ValueError: fewer than 2 samples fall in the slice (naming the log and its time span).
+    """
+    t = data.t
+    lo = 0 if start is None else int(np.searchsorted(t, float(start), side="left"))
+    hi = len(data) if stop is None else int(np.searchsorted(t, float(stop), side="left"))
+    if hi - lo < 2:
+        raise ValueError(f"time_slice: [{start!r}, {stop!r}) s holds {max(hi - lo, 0)} sample(s) of {_name(data)} "
+                         f"(t from {float(t[0]):.9g} to {float(t[-1]):.9g} s); expected at least 2")
+    return data.slice(lo, hi)
+
+
+def split_blocks(data: SysIdData, folds: int) -> list[SysIdData]:
+    """The log cut into ``folds`` contiguous time blocks of equal duration (for cross-validation).
+
+    Block ``k`` holds the samples with ``t0 + k D / folds <= t < t0 + (k + 1) D / folds``
+    (``D = t[-1] - t0``; the last block includes ``t[-1]``). Each block is a log of its own:
+    filter each one separately (``prepare_logs``), so no filter runs across a block's edge.
+
+    Raises:
+        ValueError: ``folds`` < 1, or a block with fewer than 2 samples (a gap in the log; the
+            message names the block and its time range).
+    """
+    if not isinstance(folds, (int, np.integer)) or folds < 1:
+        raise ValueError(f"split_blocks: folds={folds!r}; expected an integer >= 1")
+    t = data.t
+    edges = t[0] + (t[-1] - t[0]) * np.arange(folds + 1) / folds
+    cuts = np.searchsorted(t, edges, side="left")
+    cuts[-1] = len(data)
+    blocks = []
+    for k in range(folds):
+        lo, hi = int(cuts[k]), int(cuts[k + 1])
+        if hi - lo < 2:
+            raise ValueError(f"split_blocks: block {k} of {folds} ([{float(edges[k]):.9g}, {float(edges[k + 1]):.9g}) s) "
+                             f"of {_name(data)} holds {hi - lo} sample(s); expected at least 2 (fewer folds?)")
+        blocks.append(data.slice(lo, hi))
+    return blocks
