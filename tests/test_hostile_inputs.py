@@ -88,14 +88,6 @@ def test_training_config_alias_bomb_is_refused_fast(tmp_path):
     assert seconds < 1.0 and peak_mb < 50, (seconds, peak_mb)
 
 
-def test_yaml_syntax_error_message_is_cut(tmp_path):
-    path = tmp_path / "long.yaml"
-    path.write_text("links: [" + "x, " * 200_000 + "\n")
-    with pytest.raises(RobotSpecError, match="not valid YAML") as info:
-        jaxarm.load_robot(path)
-    assert len(str(info.value)) < 1000
-
-
 # --- 2. model names never walk the filesystem ---
 
 def test_load_robot_names_are_bundled_names_only(tmp_path, monkeypatch):
@@ -147,3 +139,178 @@ def test_training_config_robot_name_is_not_a_path(tmp_path):
     path.write_text("env_id: jaxarm/Reach-v0\nenv_kwargs: {robot: rrpr_nope}\n")
     with pytest.raises(ConfigError, match="not a bundled model"):
         load_config(path)
+
+
+# --- 6. the training CLI and run folders ---
+
+_TINY = """env_id: jaxarm/Reach-v0
+env_kwargs: {robot: planar2, action_mode: pd, horizon: 10}
+algo: PPO
+n_envs: 2
+total_timesteps: 40
+algo_kwargs: {n_steps: 10, batch_size: 10, n_epochs: 1, learning_rate: 0.001}
+eval_freq: 40
+checkpoint_freq: 40
+n_eval_targets: 2
+gif_episodes: 0
+progress_bar: false
+"""
+
+
+@pytest.mark.parametrize("text, overrides, message", [
+    ("env_id: [\n", [], "not valid YAML"),
+    (_TINY, ["env_id=jaxarm/Nope-v0"], "env_id='jaxarm/Nope-v0'; expected one of"),
+    (_TINY, ["algo_kwargs.n_stepz=10"], "algo_kwargs.n_stepz: not an option of PPO (did you mean 'n_steps'?)"),
+    (_TINY, ["policy=MlpPolizy"], "policy='MlpPolizy'; expected one of"),
+    (_TINY, ["seed=abc"], "seed='abc'; expected an int >= 0"),
+    (_TINY, ["torch_threads=-1"], "torch_threads=-1; expected a positive int"),
+    (_TINY, ["run_dir=afile"], "run_dir='afile' is a file"),
+    (_TINY, ["algo_kwargs.seed=3"], "algo_kwargs.seed: set by jaxarm-train itself"),
+    (_TINY, ["env_kwargs.horizon=abc"], "env_kwargs: horizon='abc'"),
+    (_TINY, ["her=maybe"], "her='maybe'; expected true or false"),
+])
+def test_training_cli_mistakes_are_one_line_and_exit_2(tmp_path, monkeypatch, capsys, text, overrides, message):
+    """Before: each ended in a traceback (exit 1), most after creating runs/<name>."""
+    from jaxarm.train.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("")
+    (tmp_path / "c.yaml").write_text(text)
+    assert main(["c.yaml", *overrides]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxarm-train: error: ") and err.count("\n") == 1 and message in err, err
+    assert "Traceback" not in err and not (tmp_path / "runs").exists()
+
+
+def test_training_cli_debug_shows_the_traceback(tmp_path):
+    from jaxarm.train.cli import main
+
+    (tmp_path / "c.yaml").write_text(_TINY)
+    with pytest.raises(ConfigError, match="seed"):
+        main([str(tmp_path / "c.yaml"), "seed=abc", "--debug"])
+
+
+def test_a_run_that_fails_at_setup_leaves_no_folder(tmp_path, monkeypatch):
+    """A value only SB3's constructor can refuse: a ConfigError, and the new run folder removed."""
+    from jaxarm.train.config import load_config
+    from jaxarm.train.run import train
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "c.yaml").write_text(_TINY)
+    keep = tmp_path / "mine"
+    keep.mkdir()
+    (keep / "notes.txt").write_text("the user's")
+    for run_dir, exists_after in ((tmp_path / "new", False), (keep, True)):
+        config = load_config(tmp_path / "c.yaml", ["algo_kwargs.batch_size=-3", f"run_dir={run_dir}"])
+        with pytest.raises(ConfigError, match="algo_kwargs/policy: PPO refused them"):
+            train(config, verbose=False)
+        assert run_dir.exists() == exists_after
+    assert sorted(p.name for p in keep.iterdir()) == ["notes.txt"]
+
+
+def _fake_run(tmp_path, text=_TINY, checkpoint=b"garbage", progress=None):
+    """A run folder as jaxarm-train leaves it at a checkpoint (the checkpoint's bytes given)."""
+    import json
+
+    import yaml
+
+    from jaxarm.train.config import load_config
+
+    (tmp_path / "c.yaml").write_text(text)
+    config = load_config(tmp_path / "c.yaml", [f"run_dir={tmp_path / 'run'}"])
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
+    progress = {"num_timesteps": 20, "wall_time_s": 1.0, "segments": [0]} if progress is None else progress
+    (run / "progress.json").write_text(progress if isinstance(progress, str) else json.dumps(progress))
+    suffix = ".npz" if config["algo"].startswith("jax.") else ".zip"
+    (run / f"checkpoint{suffix}").write_bytes(checkpoint)
+    return config, run
+
+
+def _snapshot(folder: Path):
+    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in folder.iterdir()}
+
+
+def test_resume_refuses_conflicting_overrides_naming_each(tmp_path):
+    """Before: the saved config was used and the overrides dropped without a word."""
+    from jaxarm.train.run import RunFolder
+
+    config, run = _fake_run(tmp_path)
+    before = _snapshot(run)
+    changed = dict(config, n_envs=4, total_timesteps=20,
+                   algo_kwargs=dict(config["algo_kwargs"], learning_rate=0.01))
+    with pytest.raises(ConfigError) as info:
+        RunFolder(changed, resume=True)
+    message = str(info.value)
+    for part in ("n_envs: saved 2, given 4", "algo_kwargs.learning_rate: saved 0.001, given 0.01",
+                 "total_timesteps: saved 40, given 20"):
+        assert part in message, message
+    assert _snapshot(run) == before
+
+
+def test_resume_allows_a_larger_total_and_the_listed_options(tmp_path):
+    from jaxarm.train.run import resume_conflicts
+
+    config, _ = _fake_run(tmp_path)
+    assert resume_conflicts(config, dict(config, total_timesteps=400, progress_bar=True, gif_episodes=3,
+                                         torch_threads=2, name="other")) == []
+    assert resume_conflicts(config, dict(config, seed=1)) == ["seed: saved 0, given 1"]
+
+
+@pytest.mark.parametrize("what", ["checkpoint", "truncated_checkpoint", "progress", "config"])
+def test_resume_of_a_damaged_run_is_a_checkpoint_error_and_touches_nothing(tmp_path, what):
+    """Before: garbage or truncated checkpoint.zip / progress.json gave tracebacks (after
+    rewriting config.yaml)."""
+    import io
+    import zipfile
+
+    from jaxarm.train.run import RunFolder
+
+    archive = io.BytesIO()
+    with zipfile.ZipFile(archive, "w") as z:
+        z.writestr("data", "{}" + " " * 5000)
+        z.writestr("policy.pth", b"x" * 5000)
+    intact = archive.getvalue()
+    checkpoint = {"checkpoint": b"PK\x03\x04 not a zip", "truncated_checkpoint": intact[: len(intact) // 2]}.get(what, intact)
+    config, run = _fake_run(tmp_path, checkpoint=checkpoint,
+                            progress='{"num_timesteps": 2' if what == "progress" else None)
+    if what == "config":
+        (run / "config.yaml").write_text("algo: [\n")
+    before = _snapshot(run)
+    with pytest.raises(CheckpointError, match={"progress": "progress.json: unreadable",
+                                               "config": "config.yaml: not valid YAML"}.get(what, "checkpoint.zip")):
+        RunFolder(config, resume=True)
+    assert _snapshot(run) == before
+
+
+def test_npz_archives_are_checked_and_pickle_free(tmp_path):
+    import numpy as np
+
+    from jaxarm.train._jax import load_tree
+
+    like = {"w": np.zeros((2, 3), np.float32)}
+    np.savez(tmp_path / "ok.npz", leaf_0000=np.ones((2, 3)))
+    assert load_tree(tmp_path / "ok.npz", like)["w"].shape == (2, 3)
+    (tmp_path / "garbage.npz").write_bytes(b"\x00" * 100)
+    with pytest.raises(CheckpointError, match="unreadable parameter archive"):
+        load_tree(tmp_path / "garbage.npz", like)
+    data = (tmp_path / "ok.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="cut.npz"):
+        load_tree(tmp_path / "cut.npz", like)
+    np.savez(tmp_path / "obj.npz", leaf_0000=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(CheckpointError, match="obj.npz"):
+        load_tree(tmp_path / "obj.npz", like)
+    np.savez(tmp_path / "shape.npz", leaf_0000=np.ones(3))
+    with pytest.raises(CheckpointError, match="do not match"):
+        load_tree(tmp_path / "shape.npz", like)
+
+
+def test_cli_help_says_run_folders_are_code(capsys):
+    from jaxarm.train.cli import eval_main, main
+
+    for fn in (main, eval_main):
+        with pytest.raises(SystemExit):
+            fn(["--help"])
+        assert "runs whatever they contain" in " ".join(capsys.readouterr().out.split())

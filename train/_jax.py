@@ -196,13 +196,37 @@ def save_tree(path: Path, tree) -> None:
 
 
 def load_tree(path: Path, like):
-    """Read a pytree saved by ``save_tree`` into the structure of ``like`` (shapes checked)."""
-    with np.load(path) as data:
-        leaves = [data[f"leaf_{i:04d}"] for i in range(len(data.files))]
+    """Read a pytree saved by ``save_tree`` into the structure of ``like`` (shapes checked).
+
+    Pickle-free (``allow_pickle=False``): an archive holding Python objects is refused.
+
+    Raises:
+        CheckpointError: the file is missing, not an ``.npz`` written by ``save_tree`` (garbage,
+            truncated, object arrays), or its arrays do not match ``like``.
+    """
+    import zipfile
+
+    from jaxarm.errors import CheckpointError
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            names = sorted(data.files)
+            expected = [f"leaf_{i:04d}" for i in range(len(names))]
+            if names != expected:
+                raise CheckpointError(f"{path}: not a parameter archive written by jaxarm-train (holds "
+                                      f"{len(names)} arrays named {names[:3]}...; expected leaf_0000, leaf_0001, ...)")
+            leaves = [data[name] for name in expected]
+    except CheckpointError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as err:
+        raise CheckpointError(f"{path}: unreadable parameter archive ({type(err).__name__}: "
+                              f"{str(err)[:200]}); expected an .npz written by jaxarm-train") from None
     ref, treedef = jax.tree.flatten(like)
     if len(leaves) != len(ref) or any(np.shape(a) != tuple(b.shape) for a, b in zip(leaves, ref)):
-        raise ValueError(f"{path}: saved arrays do not match this config's networks/state "
-                         f"({len(leaves)} arrays saved, {len(ref)} expected)")
+        raise CheckpointError(f"{path}: saved arrays do not match this config's networks/state "
+                              f"({len(leaves)} arrays saved, {len(ref)} expected)")
+    if any(not (np.issubdtype(a.dtype, np.number) or a.dtype == bool) for a in leaves):
+        raise CheckpointError(f"{path}: holds non-numeric arrays; expected the numeric arrays of a jaxarm-train run")
     return jax.tree.unflatten(treedef, [jnp.asarray(a, dtype=b.dtype) for a, b in zip(leaves, ref)])
 
 

@@ -34,7 +34,7 @@ from jaxarm._xla import ONE_OFF
 from jaxarm.train import _jax
 from jaxarm.train.jax_ppo import ACTIVATIONS, run_loop
 
-__all__ = ["DEFAULTS", "validate_kwargs", "train", "load_policy", "APG", "MODEL_SUFFIX"]
+__all__ = ["DEFAULTS", "validate_kwargs", "train", "load_policy", "check_checkpoint", "APG", "MODEL_SUFFIX"]
 
 MODEL_SUFFIX = ".npz"
 
@@ -151,6 +151,11 @@ class APG:
 def load_policy(path, config: dict):
     """``policy(obs) -> actions`` (numpy) from a saved ``best_model.npz`` / ``final_model.npz``."""
     return _jax.load_agent_policy(APG(config), path)
+
+
+def check_checkpoint(path, config: dict) -> None:
+    """Raise ``CheckpointError`` unless ``path`` holds this config's training state (read, not used)."""
+    _jax.load_tree(path, jax.eval_shape(APG(config).init, jax.random.PRNGKey(0)))
 
 
 def train(folder) -> None:

@@ -29,7 +29,6 @@ import copy
 from pathlib import Path
 from typing import Any
 
-
 from jaxarm.errors import ConfigError, short_repr
 
 __all__ = ["DEFAULTS", "load_config", "apply_overrides", "ConfigError", "ALGOS"]
@@ -156,7 +155,7 @@ def _check_sb3_options(config: dict) -> None:
     if not isinstance(policy, str) or (aliases and policy not in aliases):
         raise ConfigError(f"policy={short_repr(policy)}; expected one of {sorted(aliases)} for "
                           f"algo={config['algo']!r}{_closest(policy, aliases) if isinstance(policy, str) else ''}")
-    params = set(inspect.signature(cls.__init__).parameters) - {"self", "args", "kwargs"}
+    params = {p for p in inspect.signature(cls.__init__).parameters if not p.startswith("_")} - {"self", "args", "kwargs"}
     valid = (params - set(_SET_BY_TRAINER)) | set(_SB3_EXTRA_KWARGS)
     for key in config["algo_kwargs"]:
         if key in _SET_BY_TRAINER:

@@ -36,7 +36,7 @@ from jaxarm import sim
 from jaxarm._xla import ONE_OFF
 from jaxarm.train import _jax
 
-__all__ = ["DEFAULTS", "validate_kwargs", "train", "load_policy", "PPO", "MODEL_SUFFIX"]
+__all__ = ["DEFAULTS", "validate_kwargs", "train", "load_policy", "check_checkpoint", "PPO", "MODEL_SUFFIX"]
 
 MODEL_SUFFIX = ".npz"
 
@@ -235,6 +235,11 @@ class PPO:
 def load_policy(path, config: dict):
     """``policy(obs) -> actions`` (numpy) from a saved ``best_model.npz`` / ``final_model.npz``."""
     return _jax.load_agent_policy(PPO(config), path)
+
+
+def check_checkpoint(path, config: dict) -> None:
+    """Raise ``CheckpointError`` unless ``path`` holds this config's training state (read, not used)."""
+    _jax.load_tree(path, jax.eval_shape(PPO(config).init, jax.random.PRNGKey(0)))
 
 
 def train(folder) -> None:

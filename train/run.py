@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-__all__ = ["train", "RunExistsError", "RunFolder", "backend", "load_policy", "model_file", "write_eval",
+__all__ = ["train", "RunExistsError", "RunFolder", "resume_conflicts", "RESUME_MAY_CHANGE", "backend", "load_policy", "model_file", "write_eval",
            "plot_learning_curve", "write_gif", "BACKENDS"]
 
 # algo prefix -> backend module (each has train(folder), load_policy(path, config), MODEL_SUFFIX)
@@ -71,47 +71,181 @@ def _atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+# Keys a resume may change: where the run is, and options that do not change what is trained.
+RESUME_MAY_CHANGE = ("run_dir", "name", "progress_bar", "gif_episodes", "torch_threads")
+
+
+def _plain(value):
+    """``value`` as YAML stores it (tuples -> lists), so saved and given configs compare."""
+    return yaml.safe_load(yaml.safe_dump(value))
+
+
+def resume_conflicts(saved: dict, given: dict) -> list[str]:
+    """The keys in which ``given`` (a validated config) would change the run ``saved`` describes,
+    each as ``"key: saved X, given Y"``; empty when the resume is allowed.
+
+    Allowed: the keys in ``RESUME_MAY_CHANGE``, and a ``total_timesteps`` at least the saved one
+    (a larger total extends the run). Everything else (n_envs, seed, algo_kwargs.learning_rate,
+    env_kwargs, the schedule of evaluations and checkpoints, ...) is fixed by the checkpoint.
+    """
+    from jaxarm.errors import short_repr
+
+    saved, given = _plain(saved), _plain(given)
+    conflicts = []
+
+    def walk(prefix, a, b):
+        if isinstance(a, dict) and isinstance(b, dict):
+            for key in sorted(set(a) | set(b), key=str):
+                walk(f"{prefix}{key}.", a.get(key, "<unset>"), b.get(key, "<unset>"))
+        elif a != b:
+            conflicts.append(f"{prefix[:-1]}: saved {short_repr(a, 80)}, given {short_repr(b, 80)}")
+
+    for key in sorted(set(saved) | set(given), key=str):
+        if key in RESUME_MAY_CHANGE:
+            continue
+        a, b = saved.get(key, "<unset>"), given.get(key, "<unset>")
+        if key == "total_timesteps" and isinstance(a, int) and isinstance(b, int):
+            if b < a:
+                conflicts.append(f"total_timesteps: saved {a}, given {b} (a resume may extend a run, not shorten it)")
+            continue
+        walk(f"{key}.", a, b)
+    return conflicts
+
+
+def _read_json(path: Path, what: str):
+    from jaxarm.errors import CheckpointError
+
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise CheckpointError(f"{path}: unreadable {what} ({type(err).__name__}: {str(err)[:200]}); "
+                              "the run folder was left as it is") from None
+
+
+def _read_progress(path: Path) -> dict:
+    from jaxarm.errors import CheckpointError, short_repr
+
+    progress = _read_json(path, "progress file")
+    ok = (isinstance(progress, dict) and isinstance(progress.get("num_timesteps"), int)
+          and progress["num_timesteps"] >= 0 and isinstance(progress.get("wall_time_s"), (int, float))
+          and isinstance(progress.get("segments"), list)
+          and all(isinstance(k, int) for k in progress["segments"]))
+    if not ok:
+        raise CheckpointError(f"{path}: {short_repr(progress)}; expected {{num_timesteps: int >= 0, "
+                              "wall_time_s: number, segments: [int, ...]}} as jaxarm-train writes it")
+    return progress
+
+
+def _read_evaluations(path: Path) -> list:
+    from jaxarm.errors import CheckpointError
+
+    if not path.exists():
+        return []
+    evals = _read_json(path, "evaluations file")
+    keys = ("timesteps", "success_rate", "distance_mean")
+    if not isinstance(evals, list) or not all(isinstance(e, dict) and all(k in e for k in keys) for e in evals):
+        raise CheckpointError(f"{path}: expected a list of evaluations with keys {list(keys)}")
+    return evals
+
+
 class RunFolder:
     """The run folder of one start or resume: config, progress, evaluations, wall clock, tensorboard.
 
     Args:
         config: the validated config.
-        resume: continue the run in ``config["run_dir"]`` from its checkpoint; the saved config
-            is used, with ``total_timesteps`` taken as the larger of the saved and the given one.
+        resume: continue the run in ``config["run_dir"]`` from its checkpoint. The saved config is
+            used; ``config`` may differ from it only as ``resume_conflicts`` allows (a larger
+            ``total_timesteps`` extends the run).
+
+    Raises:
+        ConfigError: ``run_dir`` is a file, or (resume) ``config`` conflicts with the saved run,
+            naming each conflicting key.
+        CheckpointError: (resume) the checkpoint, ``config.yaml``, ``progress.json`` or
+            ``evaluations.json`` is damaged. Nothing in the folder is written before these checks.
+        RunExistsError: (no resume) the folder already holds a run.
+        FileNotFoundError: (resume) there is no checkpoint.
     """
 
     def __init__(self, config: dict, resume: bool = False):
+        from jaxarm.errors import CheckpointError, ConfigError
+
         run_dir = Path(config["run_dir"] or Path("runs") / config["name"])
+        if run_dir.exists() and not run_dir.is_dir():
+            raise ConfigError(f"run_dir={str(run_dir)!r} is a file; expected a folder (new or a run's)")
         suffix = backend(config).MODEL_SUFFIX
         ckpt = run_dir / f"checkpoint{suffix}"
+        self._new_entries_of = None
         if resume:
             if not ckpt.exists():
                 raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}; start the run without --resume")
+            from jaxarm.model_io import load_yaml
             from jaxarm.train.config import validate
 
-            saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+            try:
+                saved = load_yaml((run_dir / "config.yaml").read_text(), str(run_dir / "config.yaml"), CheckpointError)
+            except (OSError, UnicodeDecodeError) as err:
+                raise CheckpointError(f"{run_dir / 'config.yaml'}: unreadable ({type(err).__name__})") from None
+            if not isinstance(saved, dict):
+                raise CheckpointError(f"{run_dir / 'config.yaml'}: expected the run's config (a mapping)")
+            from jaxarm.train.config import DEFAULTS, _merge
+
+            try:
+                saved = validate(_merge(DEFAULTS, saved))
+            except ConfigError as err:
+                raise CheckpointError(f"{run_dir / 'config.yaml'}: the saved config is invalid: {err}") from None
+            given = dict(config, run_dir=str(run_dir))
+            conflicts = resume_conflicts(saved, given)
+            if conflicts:
+                raise ConfigError(f"--resume: the config conflicts with the saved run in {run_dir} "
+                                  f"({'; '.join(conflicts)}); a resume continues the saved run as it was "
+                                  "configured: start a new run (another run_dir) to change these")
             saved["total_timesteps"] = max(int(saved["total_timesteps"]), int(config["total_timesteps"]))
+            for key in RESUME_MAY_CHANGE[2:]:
+                saved[key] = config[key]
             config = validate(saved)  # a larger total must still suit the backend (whole updates)
-            progress = json.loads((run_dir / "progress.json").read_text())
+            progress = _read_progress(run_dir / "progress.json")
+            evals = _read_evaluations(run_dir / "evaluations.json")
+            backend(config).check_checkpoint(ckpt, config)
         else:
             if ckpt.exists() or (run_dir / f"final_model{suffix}").exists():
                 raise RunExistsError(f"{run_dir} already holds a run; pass --resume to continue it or set run_dir=...")
+            self._new_entries_of = set(os.listdir(run_dir)) if run_dir.exists() else None
+            self._created = not run_dir.exists()
             run_dir.mkdir(parents=True, exist_ok=True)
             config = dict(config, run_dir=str(run_dir))
             progress = {"num_timesteps": 0, "wall_time_s": 0.0, "segments": []}
+            evals = []
+            self._new_entries_of = self._new_entries_of or set()  # a new folder: everything in it is ours
         self.path = run_dir
         self.config = config
         self.resumed = bool(resume)
         self.segment = len(progress["segments"])
         progress["segments"] = progress["segments"] + [progress["num_timesteps"]]
         self.progress = progress
-        evals = run_dir / "evaluations.json"
         # Evaluations past the checkpoint (a killed run) are redone by the resumed run.
-        self.evals = [e for e in json.loads(evals.read_text()) if e["timesteps"] <= progress["num_timesteps"]] \
-            if evals.exists() else []
+        self.evals = [e for e in evals if e["timesteps"] <= progress["num_timesteps"]]
         _atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(config, sort_keys=False))
         self.t_start = time.time()
         self._tb = None
+
+    def discard_if_empty(self) -> bool:
+        """Remove what this (new) run wrote when it failed before saving anything of value (no
+        checkpoint, progress, evaluation or model): a config or setup error leaves no run folder.
+        Entries that were in the folder before the run are kept. Returns True if it removed."""
+        import shutil
+
+        if self.resumed or self._new_entries_of is None:
+            return False
+        valuable = ("progress.json", "evaluations.json")
+        if any((self.path / name).exists() for name in valuable) or any(self.path.glob("*_model.*")) \
+                or any(self.path.glob("checkpoint.*")):
+            return False
+        for entry in set(os.listdir(self.path)) - self._new_entries_of:
+            target = self.path / entry
+            shutil.rmtree(target) if target.is_dir() and not target.is_symlink() else target.unlink()
+        if self._created and not any(self.path.iterdir()):
+            self.path.rmdir()
+        return True
 
     def wall(self) -> float:
         """Training wall time [s], summed over segments."""
@@ -159,6 +293,10 @@ def train(config: dict, resume: bool = False, verbose: bool = True) -> Path:
     folder = RunFolder(config, resume)
     try:
         backend(folder.config).train(folder)
+    except Exception:
+        folder.close()
+        folder.discard_if_empty()
+        raise
     finally:
         folder.close()
     run_dir, config = folder.path, folder.config

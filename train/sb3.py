@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["train", "load_model", "load_policy", "algo_class", "MODEL_SUFFIX"]
+__all__ = ["train", "load_model", "load_policy", "algo_class", "check_checkpoint", "check_saved_model", "MODEL_SUFFIX"]
 
 MODEL_SUFFIX = ".zip"
 
@@ -53,7 +53,9 @@ def _make_env(config: dict, run_dir: Path, segment: int):
 
 
 def _algo_kwargs(config: dict, env) -> dict:
-    kwargs = dict(config["algo_kwargs"])
+    import copy
+
+    kwargs = copy.deepcopy(config["algo_kwargs"])  # SB3 edits policy_kwargs in place (SAC adds use_sde)
     sigma = kwargs.pop("action_noise_sigma", None)
     if sigma is not None:
         from stable_baselines3.common.noise import NormalActionNoise
@@ -68,12 +70,65 @@ def _algo_kwargs(config: dict, env) -> dict:
     return kwargs
 
 
+def check_saved_model(path: Path) -> None:
+    """Raise ``CheckpointError`` unless ``path`` is an intact SB3 save. Nothing is unpickled: the
+    zip's CRCs, its ``data`` JSON and its ``policy.pth`` member are read.
+
+    This catches truncated and garbage files; it does not make a crafted file safe. An SB3 save
+    holds cloudpickled objects, so loading one runs code (docs/errors.md, "Run folders are code").
+    """
+    import json
+    import zipfile
+
+    from jaxarm.errors import CheckpointError
+
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            corrupt = archive.testzip()
+            names = set(archive.namelist())
+            data = archive.read("data") if "data" in names and corrupt is None else None
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as err:
+        raise CheckpointError(f"{path}: not a readable SB3 save ({type(err).__name__}: {str(err)[:200]}); "
+                              "expected a zip written by jaxarm-train") from None
+    if corrupt is not None:
+        raise CheckpointError(f"{path}: member {corrupt!r} is corrupt (CRC mismatch); the file is damaged")
+    missing = sorted({"data", "policy.pth"} - names)
+    if missing:
+        raise CheckpointError(f"{path}: missing member(s) {missing}; expected an SB3 save written by jaxarm-train")
+    try:
+        if not isinstance(json.loads(data), dict):
+            raise ValueError("not a JSON object")
+    except ValueError as err:
+        raise CheckpointError(f"{path}: its 'data' member is not SB3's JSON ({str(err)[:200]})") from None
+
+
+def check_checkpoint(path: Path, config: dict) -> None:
+    """``check_saved_model(path)``, and ``replay_buffer.pkl`` beside it, if any, an intact pickle
+    stream (its opcodes are read, nothing is unpickled). Raises ``CheckpointError``."""
+    import pickletools
+
+    from jaxarm.errors import CheckpointError
+
+    check_saved_model(path)
+    buffer = Path(path).with_name("replay_buffer.pkl")
+    if buffer.exists():
+        try:
+            with buffer.open("rb") as f:
+                for _ in pickletools.genops(f):
+                    pass
+        except Exception as err:  # noqa: BLE001 (genops raises ValueError, EOFError, ... on damage)
+            raise CheckpointError(f"{buffer}: damaged replay buffer ({type(err).__name__}: {str(err)[:200]}); "
+                                  "delete it to resume without the buffer, or restore it") from None
+
+
 def load_model(path: Path, config: dict, env=None):
     """Load a saved SB3/SBX model of the config's algo (HER models need an env: a 1-env batch by default)."""
     if env is None and config["her"]:
         from jaxarm.envs.sb3 import JaxVecEnv
 
         env = JaxVecEnv(1, config["env_id"], **config["env_kwargs"])
+    check_saved_model(path)
     kwargs = {} if config["algo"].startswith("sbx.") else {"device": "cpu"}
     return algo_class(config["algo"]).load(str(path), env=env, **kwargs)
 
@@ -136,7 +191,14 @@ def _callback(folder):
 
 
 def train(folder) -> None:
-    """Train (or resume) the run in ``folder`` (a ``jaxarm.train.run.RunFolder``) to ``total_timesteps``."""
+    """Train (or resume) the run in ``folder`` (a ``jaxarm.train.run.RunFolder``) to ``total_timesteps``.
+
+    Raises:
+        ConfigError: the SB3/SBX constructor refused a value of ``algo_kwargs`` or ``policy``.
+        CheckpointError: the checkpoint passed ``check_checkpoint`` but could not be loaded.
+    """
+    from jaxarm.errors import CheckpointError, ConfigError
+
     config, run_dir = folder.config, folder.path
     sbx_algo = config["algo"].startswith("sbx.")
     if not sbx_algo:
@@ -152,12 +214,19 @@ def train(folder) -> None:
         device = {} if sbx_algo else {"device": "cpu"}
         ckpt = run_dir / "checkpoint.zip"
         if folder.resumed:
-            model = Algo.load(str(ckpt), env=env, tensorboard_log=str(run_dir / "tb"), **device)
-            if (run_dir / "replay_buffer.pkl").exists():
-                model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+            try:
+                model = Algo.load(str(ckpt), env=env, tensorboard_log=str(run_dir / "tb"), **device)
+                if (run_dir / "replay_buffer.pkl").exists():
+                    model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+            except Exception as err:  # intact zip (check_checkpoint) but unusable content
+                raise CheckpointError(f"{ckpt}: cannot be resumed ({type(err).__name__}: {str(err)[:300]})") from err
         else:
-            model = Algo(config["policy"], env, seed=int(config["seed"]), verbose=0,
-                         tensorboard_log=str(run_dir / "tb"), **device, **_algo_kwargs(config, env))
+            try:
+                model = Algo(config["policy"], env, seed=int(config["seed"]), verbose=0,
+                             tensorboard_log=str(run_dir / "tb"), **device, **_algo_kwargs(config, env))
+            except (TypeError, ValueError, AssertionError, KeyError) as err:  # a bad value in algo_kwargs
+                raise ConfigError(f"algo_kwargs/policy: {config['algo']} refused them ({type(err).__name__}: "
+                                  f"{str(err)[:300]})") from err
         callback = _callback(folder)
         remaining = int(config["total_timesteps"]) - int(folder.progress["num_timesteps"])
         if remaining > 0:
