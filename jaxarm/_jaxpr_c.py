@@ -19,6 +19,7 @@ import ctypes
 import hashlib
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 
@@ -593,8 +594,90 @@ def _cache_directory() -> str:
     return os.path.join(root, "c")
 
 
+def _check_private(path: str) -> None:
+    """Refuse a cache folder another user could write into: a library there would run in this process.
+
+    Raises:
+        UntrustedCacheError: ``path`` is not owned by this user, or is group- or world-writable.
+    """
+    from jaxarm.errors import UntrustedCacheError
+
+    info = os.stat(path)
+    if hasattr(os, "getuid") and info.st_uid != os.getuid():
+        raise UntrustedCacheError(
+            f"backend='c': its build cache {path!r} is owned by uid {info.st_uid}, not by this user "
+            f"(uid {os.getuid()}); a shared library there would be loaded into this process. Set "
+            "JAXARM_CACHE_DIR to a folder of your own")
+    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise UntrustedCacheError(
+            f"backend='c': its build cache {path!r} is writable by others (mode {stat.S_IMODE(info.st_mode):o}); "
+            f"a shared library there would be loaded into this process. Run `chmod go-w {path}` or set "
+            "JAXARM_CACHE_DIR to a private folder")
+
+
+def _private_directory(path: str) -> None:
+    """Create ``path`` (mode 0700) and its parent if missing, then ``_check_private`` both."""
+    parent = os.path.dirname(path)
+    for folder in (parent, path):
+        try:
+            os.mkdir(folder, 0o700)
+        except FileExistsError:
+            pass
+        except OSError as error:
+            raise RuntimeError(f"backend='c': cannot write its build cache {folder!r} ({error}); set "
+                               "JAXARM_CACHE_DIR to a writable directory") from None
+        _check_private(folder)
+
+
+def _sha256(path: str) -> str:
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def _verified(entry: str) -> str:
+    """The library of a cache entry (``<digest>/program.so``), after checking the entry's folder and
+    the library's SHA-256 against the one recorded when it was built (``program.so.sha256``).
+
+    Raises:
+        UntrustedCacheError: the folder is not private, or the hash is missing or differs (a library
+            planted or damaged after the build).
+    """
+    from jaxarm.errors import UntrustedCacheError
+
+    _check_private(entry)
+    library = os.path.join(entry, "program.so")
+    try:
+        with open(library + ".sha256") as f:
+            recorded = f.read().strip()
+        actual = _sha256(library)
+    except OSError as error:
+        raise UntrustedCacheError(f"backend='c': the cached build {entry!r} is incomplete ({error}); it was "
+                                  f"not built by jaxarm or is damaged: delete {entry!r} to rebuild") from None
+    if actual != recorded:
+        raise UntrustedCacheError(
+            f"backend='c': the cached library {library!r} has SHA-256 {actual[:16]}..., not the "
+            f"{_short_hash(recorded)} recorded when it was built: it was replaced or damaged, and is not "
+            f"loaded. Delete {entry!r} to rebuild it")
+    return library
+
+
+def _short_hash(text: str) -> str:
+    return (text[:16] + "...") if len(text) == 64 else repr(text[:70])
+
+
 def build(source: str) -> str:
-    """Path of the shared library built from ``source``, cached by its hash (built once per program)."""
+    """Path of the shared library built from ``source``, cached by its hash (built once per program).
+
+    The cache (``$JAXARM_CACHE_DIR/c``, default ``~/.cache/jaxarm/c``) holds one folder per program,
+    ``<digest>/program.so`` and ``program.so.sha256``, moved into place whole (``os.rename`` of the
+    build folder: atomic, and the first of two concurrent builds wins). A cached library is loaded only
+    from folders owned by this user and not group/world-writable, and only if its SHA-256 is the one
+    recorded at build time.
+
+    Raises:
+        RuntimeError: no C compiler, the compiler failed, or the cache is not writable.
+        UntrustedCacheError: a cache folder or library failed the checks above.
+    """
     requested = os.environ.get("CC")
     compiler = shutil.which(requested) if requested else (shutil.which("cc") or shutil.which("gcc")
                                                           or shutil.which("clang"))
@@ -604,16 +687,16 @@ def build(source: str) -> str:
                            "or use backend='xla')")
     digest = hashlib.sha256((source + " ".join(_FLAGS) + compiler).encode()).hexdigest()[:24]
     directory = _cache_directory()
-    path = os.path.join(directory, f"{digest}.so")
-    if os.path.exists(path):
-        return path
+    _private_directory(directory)
+    entry = os.path.join(directory, digest)
+    if os.path.isdir(entry):
+        return _verified(entry)
     try:
-        os.makedirs(directory, exist_ok=True)
-        work_directory = tempfile.TemporaryDirectory(dir=directory)
+        work = tempfile.mkdtemp(dir=directory, prefix=".build-")  # mode 0700
     except OSError as error:
         raise RuntimeError(f"backend='c': cannot write its build cache {directory!r} ({error}); set "
                            "JAXARM_CACHE_DIR to a writable directory") from None
-    with work_directory as work:
+    try:
         c_file, library = os.path.join(work, "program.c"), os.path.join(work, "program.so")
         with open(c_file, "w") as f:
             f.write(source)
@@ -621,8 +704,17 @@ def build(source: str) -> str:
         if run.returncode != 0:
             raise RuntimeError(f"backend='c': {compiler} failed on the generated program "
                                f"(exit {run.returncode}):\n{run.stderr[-2000:]}")
-        os.replace(library, path)  # atomic: a concurrent build of the same program writes the same file
-    return path
+        with open(library + ".sha256", "w") as f:
+            f.write(_sha256(library) + "\n")
+        try:
+            os.rename(work, entry)  # atomic; fails if a concurrent build already put its folder there
+        except OSError:
+            if not os.path.isdir(entry):
+                raise
+    finally:
+        if os.path.isdir(work):
+            shutil.rmtree(work, ignore_errors=True)
+    return _verified(entry)
 
 
 class CProgram:

@@ -37,11 +37,14 @@ __all__ = [
     "sample_configurations",
     "load_yaml",
     "YAML_ALIAS_BUDGET",
+    "check_robot_values",
 ]
 
 
 class PhysicalConsistencyWarning(UserWarning):
-    """An inertia violates the triangle inequality (it cannot belong to a real rigid body)."""
+    """Inertial values that cannot belong to a real rigid body: an inertia that violates the
+    triangle inequality (the loader), or a negative mass, a non-positive-semi-definite inertia or
+    a negative friction given to ``Robot.replace`` (which an estimate may legitimately have)."""
 
 
 class SingularMassMatrixWarning(UserWarning):
@@ -261,6 +264,28 @@ def _inertia_matrix(origin, field, value):
     return 0.5 * (matrix + matrix.T)  # exactly symmetric, as the 6-number form is
 
 
+# The value rules of a model, one definition each: the loader applies them to YAML values (and
+# echoes the value as written), ``check_robot_values`` to a Robot's arrays (``Robot.replace``).
+_EXPECT_MASS = "a positive mass [kg] (or 0 for a link with com [0, 0, 0])"
+_EXPECT_NONNEGATIVE = "a non-negative number"
+_EXPECT_LIMITS = "lower < upper"
+_EXPECT_VELOCITY_LIMIT = "a positive number (deg/s or m/s)"
+_EXPECT_EFFORT_LIMIT = "a positive number (N m or N)"
+_EXPECT_COULOMB_VELOCITY = "a positive velocity scale"
+
+
+def _mass_problem(mass: float, com) -> str | None:
+    """What a link's mass should have been, or None: m >= 0, and m = 0 only with its COM at the
+    origin (a link carrying rotational inertia alone; a COM without mass means nothing)."""
+    if mass < 0:
+        return _EXPECT_MASS
+    com = np.asarray(com, dtype=float)
+    if mass == 0 and np.any(com != 0):
+        return (f"a positive mass [kg] for a link with com {com.tolist()} (zero is accepted only "
+                "with com [0, 0, 0], for a link that carries rotational inertia alone)")
+    return None
+
+
 def _check_psd(origin, field, matrix, value):
     eig = np.linalg.eigvalsh(matrix)
     if eig.min() < -_PSD_TOL * max(1.0, float(np.abs(eig).max())):
@@ -372,13 +397,9 @@ def _link_arrays(origin, i, link, convention):
 
     mass = _number(origin, f"{field}.mass", link["mass"])
     com = _vector(origin, f"{field}.com", link.get("com", [0.0, 0.0, 0.0]), 3)
-    if mass < 0:
-        _fail(origin, f"{field}.mass", link["mass"],
-              "a positive mass [kg] (or 0 for a link with com [0, 0, 0])")
-    if mass == 0 and np.any(com != 0):
-        _fail(origin, f"{field}.mass", link["mass"],
-              f"a positive mass [kg] for a link with com {com.tolist()} (zero is accepted only "
-              "with com [0, 0, 0], for a link that carries rotational inertia alone)")
+    problem = _mass_problem(mass, com)
+    if problem:
+        _fail(origin, f"{field}.mass", link["mass"], problem)
 
     raw_inertia = link.get("inertia", [0.0] * 6)
     inertia = _inertia_matrix(origin, f"{field}.inertia", raw_inertia)
@@ -401,7 +422,7 @@ def _link_arrays(origin, i, link, convention):
     def nonnegative(key):
         value = _number(origin, f"{field}.{key}", link.get(key, 0.0))
         if value < 0:
-            _fail(origin, f"{field}.{key}", link[key], "a non-negative number")
+            _fail(origin, f"{field}.{key}", link[key], _EXPECT_NONNEGATIVE)
         return value
 
     armature = nonnegative("armature")
@@ -418,13 +439,13 @@ def _link_arrays(origin, i, link, convention):
         lower = _number(origin, f"{field}.limits[0]", limits[0], finite=False) * pos_scale
         upper = _number(origin, f"{field}.limits[1]", limits[1], finite=False) * pos_scale
         if not lower < upper:
-            _fail(origin, f"{field}.limits", limits, "lower < upper")
+            _fail(origin, f"{field}.limits", limits, _EXPECT_LIMITS)
     velocity_limit = _number(origin, f"{field}.velocity_limit", link.get("velocity_limit", math.inf), finite=False)
     if not velocity_limit > 0:
-        _fail(origin, f"{field}.velocity_limit", link["velocity_limit"], "a positive number (deg/s or m/s)")
+        _fail(origin, f"{field}.velocity_limit", link["velocity_limit"], _EXPECT_VELOCITY_LIMIT)
     effort_limit = _number(origin, f"{field}.effort_limit", link.get("effort_limit", math.inf), finite=False)
     if not effort_limit > 0:
-        _fail(origin, f"{field}.effort_limit", link["effort_limit"], "a positive number (N m or N)")
+        _fail(origin, f"{field}.effort_limit", link["effort_limit"], _EXPECT_EFFORT_LIMIT)
 
     return dict(
         joint=joint, a=a, alpha=alpha, d=d, theta=theta, xyz=xyz, rotation=rotation, axis=axis, mass=mass, com=com, inertia=inertia,
@@ -463,7 +484,7 @@ def robot_from_dict(spec: Mapping[str, Any], *, check_mass_matrix: bool = True,
     gravity = _vector(origin, "gravity", spec.get("gravity", [0.0, 0.0, -9.81]), 3)
     coulomb_velocity = _number(origin, "coulomb_velocity", spec.get("coulomb_velocity", 0.01))
     if not coulomb_velocity > 0:
-        _fail(origin, "coulomb_velocity", spec["coulomb_velocity"], "a positive velocity scale")
+        _fail(origin, "coulomb_velocity", spec["coulomb_velocity"], _EXPECT_COULOMB_VELOCITY)
     name = spec.get("name", "robot")
     if not isinstance(name, str):
         _fail(origin, "name", name, "a string")
@@ -490,6 +511,143 @@ def robot_from_dict(spec: Mapping[str, Any], *, check_mass_matrix: bool = True,
     if check_mass_matrix:
         robot = _record_singular_joints(robot, origin)
     return robot
+
+
+def _field_shapes(n: int) -> dict[str, tuple[int, ...]]:
+    """The shape of each array field of a Robot with n joints (``jaxarm.robot.Robot``)."""
+    shapes = {name: (n,) for name in ("dh_a", "dh_alpha", "dh_d", "dh_theta", "mass", "armature", "viscous",
+                                      "coulomb", "q_lower", "q_upper", "velocity_limit", "effort_limit")}
+    shapes.update({name: (n, 3) for name in ("placement_xyz", "joint_axis", "com", "com_per_q")})
+    shapes.update({name: (n, 3, 3) for name in ("placement_rotation", "inertia", "inertia_per_q2")})
+    shapes.update(coulomb_velocity=(), gravity=(3,), base=(4, 4), tool=(4, 4))
+    return shapes
+
+
+_JOINT_FIELDS = ("dh_a", "dh_alpha", "dh_d", "dh_theta", "mass", "armature", "viscous", "coulomb", "q_lower",
+                 "q_upper", "velocity_limit", "effort_limit", "placement_xyz", "joint_axis", "com", "com_per_q",
+                 "placement_rotation", "inertia", "inertia_per_q2")
+# Fields that may hold +-inf (unbounded limits); NaN is refused everywhere.
+_MAY_BE_INFINITE = ("q_lower", "q_upper", "velocity_limit", "effort_limit")
+
+
+def check_robot_values(robot: Robot, fields=None, *, origin: str = "Robot.replace",
+                       physical: str = "raise") -> None:
+    """Apply the model's rules (those ``robot_from_dict`` applies to a file) to a Robot's arrays.
+
+    Checked, for each field in ``fields`` (default: every array field) and the rules that involve it:
+    the shape for ``robot.dof`` joints (leading batch axes allowed: a stack of robots is checked
+    element by element), finite values (limits may be infinite), masses >= 0 and zero only with
+    the COM at the origin, symmetric positive semi-definite inertias (the triangle inequality
+    warns, as the loader does), armature / friction >= 0, lower < upper, positive velocity and
+    effort limits and Coulomb velocity scale, unit joint axes, orthonormal placement rotations
+    and rigid base / tool transforms.
+
+    Args:
+        robot: a Robot with concrete (not traced) arrays in ``fields``.
+        fields: names of the array fields to check.
+        origin: how the message names the caller.
+        physical: ``"raise"``, or ``"warn"`` (``PhysicalConsistencyWarning``) for the rules a
+            parameter estimate may break and still be a useful model: the mass rule, positive
+            semi-definite inertias, non-negative armature and friction.
+
+    Raises:
+        RobotSpecError: naming the field, the joint index, the value (truncated) and what was expected.
+    """
+    if physical not in ("raise", "warn"):
+        raise ValueError(f"physical = {physical!r}: expected 'raise' or 'warn'")
+
+    def unphysical(field, value, expected):
+        if physical == "raise":
+            _fail(origin, field, value, expected)
+        warnings.warn(f"{origin}: {field} = {short_repr(value)}: expected {expected}; accepted (no rigid "
+                      "body has it; an estimate may: jaxarm.sysid.is_physically_consistent)",
+                      PhysicalConsistencyWarning, stacklevel=4)
+    shapes = _field_shapes(robot.dof)
+    fields = tuple(shapes) if fields is None else tuple(fields)
+    values = {}
+    for name in fields:
+        raw = getattr(robot, name)
+        try:
+            value = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError):
+            _fail(origin, name, raw, f"a numeric array of shape {shapes[name]}")
+        expected = shapes[name]
+        if value.shape[value.ndim - len(expected):] != expected or value.ndim < len(expected):
+            raise RobotSpecError(f"{origin}: {name} has shape {value.shape}; expected {expected} for "
+                                 f"robot {short_repr(robot.name)} with {robot.dof} joints "
+                                 "(leading batch axes allowed)")
+        bad = np.isnan(value) | (np.isinf(value) if name not in _MAY_BE_INFINITE else False)
+        if np.any(bad):
+            index = tuple(int(k) for k in np.argwhere(bad)[0])
+            _fail(origin, f"{name}{list(index)}", float(value[index]), "a finite number")
+        values[name] = value
+
+    def label(name, index):
+        return f"{name}[{', '.join(str(int(i)) for i in index)}]" if len(index) else name
+
+    def each(name, rule):
+        """rule(value, label) at every joint (and batch element) of a field."""
+        value = values[name]
+        per = shapes[name][1:] if name in _JOINT_FIELDS else shapes[name]
+        lead = value.shape[: value.ndim - len(per)]
+        for k, item in enumerate(value.reshape((-1,) + per)):
+            rule(item, label(name, np.unravel_index(k, lead) if lead else ()))
+
+    def pair(a, b):
+        """(values of a, values of b, the field to name): a rule that involves two fields."""
+        get = lambda name: values[name] if name in values else np.asarray(getattr(robot, name), dtype=np.float64)
+        return get(a), get(b), a if a in values else b
+
+    if "mass" in values or "com" in values:
+        mass, com, name = pair("mass", "com")
+        mass, com = np.broadcast_arrays(mass[..., None], com)
+        for index in np.ndindex(mass.shape[:-1]):
+            problem = _mass_problem(float(mass[index][0]), com[index])
+            if problem:
+                unphysical(label(name, index), float(mass[index][0]), problem)
+    for name in ("inertia", "inertia_per_q2"):
+        if name in values:
+            def inertia_rule(matrix, field, name=name):
+                scale = max(1.0, float(np.abs(matrix).max()))
+                if np.abs(matrix - matrix.T).max() > _SYMMETRY_TOL * scale:
+                    _fail(origin, field, matrix.tolist(), "a symmetric matrix")
+                eig = np.linalg.eigvalsh(matrix)
+                if eig.min() < -_PSD_TOL * max(1.0, float(np.abs(eig).max())):
+                    unphysical(field, matrix.tolist(), f"a symmetric positive semi-definite matrix (eigenvalues "
+                               f"{eig.tolist()})")
+                elif name == "inertia":
+                    _check_triangle(origin, field, eig)
+            each(name, inertia_rule)
+    for name in ("armature", "viscous", "coulomb"):
+        if name in values:
+            each(name, lambda v, field: v < 0 and unphysical(field, float(v), _EXPECT_NONNEGATIVE))
+    if "q_lower" in values or "q_upper" in values:
+        lower, upper, name = pair("q_lower", "q_upper")
+        lower, upper = np.broadcast_arrays(lower, upper)
+        for index in np.ndindex(lower.shape):
+            if not lower[index] < upper[index]:
+                _fail(origin, label(name, index), [float(lower[index]), float(upper[index])],
+                      f"[q_lower, q_upper] with {_EXPECT_LIMITS}")
+    for name, expected in (("velocity_limit", _EXPECT_VELOCITY_LIMIT), ("effort_limit", _EXPECT_EFFORT_LIMIT),
+                           ("coulomb_velocity", _EXPECT_COULOMB_VELOCITY)):
+        if name in values:
+            each(name, lambda v, field, expected=expected: not v > 0 and _fail(origin, field, float(v), expected))
+    tol = 1e-6  # float32 models are built to ~1e-7
+    if "joint_axis" in values:
+        each("joint_axis", lambda v, field: abs(np.linalg.norm(v) - 1) > tol
+             and _fail(origin, field, v.tolist(), "a unit 3-vector (the joint axis)"))
+    if "placement_rotation" in values:
+        each("placement_rotation", lambda r, field: (np.abs(r.T @ r - np.eye(3)).max() > tol or np.linalg.det(r) < 0)
+             and _fail(origin, field, r.tolist(), "a rotation (orthonormal, det +1)"))
+    for name in ("base", "tool"):
+        if name in values:
+            def rigid(pose, field):
+                rot = pose[:3, :3]
+                if (np.abs(pose[3] - [0, 0, 0, 1]).max() > tol or np.abs(rot.T @ rot - np.eye(3)).max() > tol
+                        or np.linalg.det(rot) < 0):
+                    _fail(origin, field, pose.tolist(),
+                          "a rigid transform (orthonormal rotation with det +1, last row [0, 0, 0, 1])")
+            each(name, rigid)
 
 
 def sample_configurations(robot: Robot, count: int, seed: int = 0) -> np.ndarray:

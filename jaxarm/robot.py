@@ -144,14 +144,48 @@ class Robot:
         return not any(self.telescoping)
 
     def replace(self, **changes) -> "Robot":
-        """A copy with some fields changed (e.g. new masses for domain randomisation)."""
+        """A copy with some fields changed (e.g. new masses for domain randomisation).
+
+        Concrete new arrays (and Python numbers or lists, converted to arrays of the field's
+        dtype) are checked by the rules a loaded model obeys (``jaxarm.model_io.check_robot_values``):
+        shapes, finite values, joint limits, unit axes and rigid transforms raise; a negative mass,
+        a non-positive-semi-definite inertia or a negative friction warns
+        (``PhysicalConsistencyWarning``), because parameter estimates (ordinary least squares in
+        ``jaxarm.sysid``) legitimately have them. Traced values (inside ``jit``, ``vmap``,
+        ``grad``) are not checked, so ``replace`` stays free in compiled code.
+
+        Raises:
+            RobotSpecError: a concrete value breaks a rule (the message names field and joint).
+            TypeError: an unknown field name.
+        """
+        changes = {name: _as_array(name, value, getattr(self, name, None)) for name, value in changes.items()}
+        robot = dataclasses.replace(self, **changes)
+        concrete = [name for name, value in changes.items()
+                    if name in _ARRAY_FIELDS and not isinstance(value, jax.core.Tracer)]
+        if concrete:
+            from jaxarm.model_io import check_robot_values  # the loader's rules (model_io imports robot)
+
+            check_robot_values(robot, concrete, origin="Robot.replace", physical="warn")
+        return robot
+
+    def replace_unchecked(self, **changes) -> "Robot":
+        """``replace`` without the value checks: for code that builds many intermediate robots on
+        the host and checks them itself (or needs no check), at no cost per call."""
         return dataclasses.replace(self, **changes)
 
     def without_limits(self) -> "Robot":
         """A copy with every joint range removed (``q_lower`` = -inf, ``q_upper`` = +inf): no limit
         contact anywhere. Traceable. A robot without finite limits has another ``RobotStructure`` (a
         ``Simulator`` folds infinite limits), so a specialised ``Simulator`` of this robot refuses it."""
-        return self.replace(q_lower=jnp.full_like(self.q_lower, -jnp.inf), q_upper=jnp.full_like(self.q_upper, jnp.inf))
+        return self.replace_unchecked(q_lower=jnp.full_like(self.q_lower, -jnp.inf),
+                                      q_upper=jnp.full_like(self.q_upper, jnp.inf))
+
+
+def _as_array(name, value, old):
+    """Python numbers and lists for an array field become arrays of the old field's dtype."""
+    if name in _ARRAY_FIELDS and isinstance(value, (int, float, list, tuple)) and not isinstance(value, bool):
+        return jnp.asarray(value, dtype=getattr(old, "dtype", None))
+    return value
 
 
 jax.tree_util.register_dataclass(

@@ -51,10 +51,11 @@ from typing import Any
 
 import numpy as np
 
+from jaxarm.errors import short_repr
 from jaxarm.model_io import matrix_rpy
 from jaxarm.robot import Robot, RobotSpecError
 
-__all__ = ["load_urdf", "urdf_to_dict", "LockedJointWarning", "example_robot_data_path", "main"]
+__all__ = ["load_urdf", "urdf_to_dict", "LockedJointWarning", "URDFSpecWarning", "example_robot_data_path", "main"]
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
 _KNOWN_TYPES = _MOVABLE + ("fixed", "floating", "planar")
@@ -64,6 +65,11 @@ _GRAVITY = [0.0, 0.0, -9.81]
 
 class LockedJointWarning(UserWarning):
     """Movable URDF joints off the chosen chain were locked (their bodies merged rigidly)."""
+
+
+class URDFSpecWarning(UserWarning):
+    """``strict=False`` loaded a URDF that breaks the specification (e.g. a revolute joint without
+    ``<limit>``); what was assumed is in the message."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -125,15 +131,36 @@ def _import_yourdfpy():
     return yourdfpy
 
 
+def _check_well_formed(path: Path) -> None:
+    """Parse ``path`` with a strict XML parser (no recovery, no entities, no network), so a file
+    that is not well-formed XML (e.g. missing ``</robot>``) is refused rather than read as much of
+    it as the lenient parser of yourdfpy recovers."""
+    from jaxarm._optional import optional_dependency
+
+    with optional_dependency("urdf", "jaxarm.load_urdf (URDF import)"):
+        from lxml import etree
+
+    parser = etree.XMLParser(recover=False, resolve_entities=False, no_network=True, load_dtd=False)
+    try:
+        root = etree.parse(str(path), parser).getroot()
+    except etree.XMLSyntaxError as err:
+        raise RobotSpecError(f"{path}: not well-formed XML (line {err.lineno}): {str(err.msg)[:300]}; "
+                             "expected a complete URDF document (<robot> ... </robot>)") from None
+    if root.tag != "robot":
+        raise RobotSpecError(f"{path}: the root element is <{short_repr(str(root.tag), 60)[1:-1]}>; "
+                             "expected <robot> (a URDF file)")
+
+
 def _parse(path: Path):
     yourdfpy = _import_yourdfpy()
     if not path.is_file():
-        raise RobotSpecError(f"URDF file {str(path)!r} does not exist")
+        raise RobotSpecError(f"URDF file {short_repr(str(path))} does not exist")
+    _check_well_formed(path)
     try:
         urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
                                   build_collision_scene_graph=False, load_collision_meshes=False)
     except Exception as err:  # yourdfpy raises whatever lxml or attribute access raises
-        raise RobotSpecError(f"{path}: not a readable URDF: {type(err).__name__}: {err}") from err
+        raise RobotSpecError(f"{path}: not a readable URDF: {type(err).__name__}: {str(err)[:300]}") from err
     return urdf.robot
 
 
@@ -183,6 +210,22 @@ class _Tree:
             self.parent_joint[joint.child] = joint
             self.child_joints[joint.parent].append(joint)
         self.roots = [name for name in self.links if name not in self.parent_joint]
+        reached, stack = set(self.roots), list(self.roots)
+        while stack:
+            for joint in self.child_joints[stack.pop()]:
+                if joint.child not in reached:
+                    reached.add(joint.child)
+                    stack.append(joint.child)
+        cycle = [name for name in self.links if name not in reached]
+        if cycle:
+            raise RobotSpecError(
+                f"{origin}: links {short_repr(cycle)} are joined in a cycle (every one is some joint's "
+                "child, so none is reachable from the root link); URDF is a tree of links")
+        if len(self.roots) > 1:
+            raise RobotSpecError(
+                f"{origin}: the URDF has {len(self.roots)} root links {short_repr(self.roots)} (links "
+                "that are no joint's child: all but one are detached from the tree); URDF is one tree "
+                "of links, joined by joints")
 
     def check_link(self, what: str, name: str | None) -> None:
         if name is not None and name not in self.links:
@@ -325,9 +368,20 @@ def _merge_subtree(origin: str, tree: _Tree, body: _Body, link: str, frame: np.n
         _merge_subtree(origin, tree, body, joint.child, child_frame, skip, chain_joints, locked)
 
 
-def _joint_limits(origin: str, joint, revolute: bool) -> dict:
-    """The dict's limit keys (degrees for revolute joints), only those the URDF gives."""
+def _joint_limits(origin: str, joint, revolute: bool, strict: bool = True) -> dict:
+    """The dict's limit keys (degrees for revolute joints), only those the URDF gives.
+
+    The URDF specification requires ``<limit>`` on revolute and prismatic joints: without it the
+    joint is refused, or with ``strict=False`` loaded unbounded with a ``URDFSpecWarning``."""
     out: dict[str, Any] = {}
+    if joint.limit is None and joint.type in ("revolute", "prismatic"):
+        message = (f"{origin}: joint {joint.name!r} ({joint.type}) has no <limit>: the URDF specification "
+                   "requires <limit lower upper effort velocity> on revolute and prismatic joints (a "
+                   "revolute joint without position limits is type=\"continuous\")")
+        if strict:
+            raise RobotSpecError(message + "; pass strict=False to load it without limits")
+        warnings.warn(message + "; loaded without position, velocity or effort limits (strict=False)",
+                      URDFSpecWarning, stacklevel=4)
     scale = 180.0 / math.pi if revolute else 1.0
     limit = joint.limit
     what = f"joint {joint.name!r} <limit"
@@ -364,7 +418,7 @@ def _joint_limits(origin: str, joint, revolute: bool) -> dict:
 
 
 def urdf_to_dict(path: str | Path, *, base_link: str | None = None,
-                 tip_link: str | None = None) -> dict:
+                 tip_link: str | None = None, strict: bool = True) -> dict:
     """The serial chain of a URDF as a robot-YAML dict in the placement form.
 
     Args:
@@ -375,6 +429,9 @@ def urdf_to_dict(path: str | Path, *, base_link: str | None = None,
             does not branch into movable joints; see docs/urdf.md). Fixed joints after the last
             movable joint up to tip_link become ``tool``. With an explicit tip, movable joints off
             the chain are locked at q = 0 (``LockedJointWarning``).
+        strict: refuse what the URDF specification forbids but a reader could guess at: a
+            revolute or prismatic joint without ``<limit>`` (``strict=False``: loaded unbounded,
+            with a ``URDFSpecWarning``). Malformed XML, cycles and detached links are always refused.
 
     Returns:
         dict for ``jaxarm.robot_from_dict``: ``convention: placement``, one link per movable
@@ -481,7 +538,7 @@ def urdf_to_dict(path: str | Path, *, base_link: str | None = None,
                         float(inertia[0, 1]), float(inertia[0, 2]), float(inertia[1, 2])],
             "notes": notes,
         }
-        link.update(_joint_limits(origin, joint, revolute))
+        link.update(_joint_limits(origin, joint, revolute, strict))
         links.append(link)
 
     tool = np.eye(4)
@@ -528,7 +585,7 @@ def _subtree_until(tree: _Tree, link: str, skip: set) -> list:
 
 
 def load_urdf(path: str | Path, *, base_link: str | None = None, tip_link: str | None = None,
-              check_mass_matrix: bool = True) -> Robot:
+              check_mass_matrix: bool = True, strict: bool = True) -> Robot:
     """Load the serial chain of a URDF file as a ``Robot`` (placement convention).
 
     ``robot_from_dict(urdf_to_dict(path, ...), origin=str(path))``; see ``urdf_to_dict`` for the
@@ -540,7 +597,7 @@ def load_urdf(path: str | Path, *, base_link: str | None = None, tip_link: str |
     """
     from jaxarm.model_io import robot_from_dict  # noqa: PLC0415 (kept next to its one use)
 
-    spec = urdf_to_dict(path, base_link=base_link, tip_link=tip_link)
+    spec = urdf_to_dict(path, base_link=base_link, tip_link=tip_link, strict=strict)
     return robot_from_dict(spec, check_mass_matrix=check_mass_matrix, origin=str(path))
 
 
@@ -611,12 +668,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--note", action="append", default=[],
                         help="a sentence for the file header and the model's notes (repeatable)")
     parser.add_argument("-o", "--output", default=None, help="YAML file to write (default: stdout)")
+    parser.add_argument("--no-strict", action="store_true",
+                        help="load revolute/prismatic joints without <limit> unbounded, with a warning")
     args = parser.parse_args(argv)
     try:
         path = _resolve(args.path)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", LockedJointWarning)
-            spec = urdf_to_dict(path, base_link=args.base_link, tip_link=args.tip_link)
+            spec = urdf_to_dict(path, base_link=args.base_link, tip_link=args.tip_link, strict=not args.no_strict)
     except (RobotSpecError, FileNotFoundError) as err:
         print(f"python -m jaxarm.urdf: error: {err}", file=sys.stderr)
         return 1

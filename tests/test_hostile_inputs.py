@@ -314,3 +314,183 @@ def test_cli_help_says_run_folders_are_code(capsys):
         with pytest.raises(SystemExit):
             fn(["--help"])
         assert "runs whatever they contain" in " ".join(capsys.readouterr().out.split())
+
+
+# --- 3. Robot.replace is checked like a loaded model (concrete values only) ---
+
+def test_replace_refuses_what_the_loader_refuses():
+    """Before: wrong-length arrays gave a 4x4 D of a 3-joint arm, NaN went through, silently."""
+    import jax.numpy as jnp
+
+    robot = jaxarm.load_robot("rrpr")
+    cases = [
+        (dict(mass=jnp.ones(3, robot.mass.dtype)), r"mass has shape \(3,\); expected \(4,\)"),
+        (dict(com=robot.com.at[0, 1].set(jnp.nan)), r"com\[0, 1\] = nan: expected a finite number"),
+        (dict(q_lower=robot.q_upper), r"q_lower\[0\] = .*lower < upper"),
+        (dict(effort_limit=robot.effort_limit.at[3].set(0.0)), r"effort_limit\[3\] = 0.0"),
+        (dict(tool=2 * jnp.eye(4)), "tool = .* rigid transform"),
+        (dict(joint_axis=jnp.ones((4, 3))), r"joint_axis\[0\] = .* unit 3-vector"),
+    ]
+    for changes, message in cases:
+        with pytest.raises(RobotSpecError, match=message):
+            robot.replace(**changes)
+
+
+def test_replace_warns_on_unphysical_inertial_values():
+    """Before: a negative mass gave NaN without a word. An estimate (ordinary least squares in
+    jaxarm.sysid) may be unphysical and still useful, so these warn rather than raise."""
+    import jax.numpy as jnp
+
+    from jaxarm import PhysicalConsistencyWarning
+
+    robot = jaxarm.load_robot("rrpr")
+    cases = [
+        (dict(mass=robot.mass.at[1].set(-1.0)), r"mass\[1\] = -1.0: expected a positive mass"),
+        (dict(inertia=robot.inertia.at[2].set(jnp.diag(jnp.array([0.01, 0.01, -0.01], robot.inertia.dtype)))),
+         r"inertia\[2\] = .*positive semi-definite"),
+        (dict(viscous=[0.1, 0.1, -0.2, 0.0]), r"viscous\[2\] = -0.2"),
+    ]
+    for changes, message in cases:
+        with pytest.warns(PhysicalConsistencyWarning, match=message):
+            robot.replace(**changes)
+
+
+def test_replace_accepts_legitimate_changes_and_stays_free_under_jit():
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    robot = jaxarm.load_robot("rrpr")
+    assert float(robot.replace(mass=robot.mass * 2).mass[0]) == 2 * float(robot.mass[0])
+    assert robot.replace(viscous=[0.1, 0.2, 0.3, 0.4]).viscous.dtype == robot.viscous.dtype  # a list: converted
+    batch = robot.replace(mass=np.stack([np.asarray(robot.mass)] * 3))  # a stack of robots, for vmap
+    assert batch.mass.shape == (3, 4)
+    with pytest.raises(RobotSpecError, match=r"mass\[2, 0\] = nan"):
+        robot.replace(mass=np.stack([np.asarray(robot.mass)] * 3) * np.array([[1], [1], [np.nan]]))
+    # Traced values are not checked (no host sync, no warning for a traced negative mass).
+    assert np.all(np.asarray(jax.jit(lambda m: robot.replace(mass=m).mass)(-robot.mass)) < 0)
+    assert jax.vmap(lambda s: robot.replace(mass=robot.mass * s).mass)(jnp.array([1.0, 2.0])).shape == (2, 4)
+    assert float(robot.replace_unchecked(mass=-robot.mass).mass[0]) < 0  # the documented way round
+    assert not np.isfinite(np.asarray(robot.without_limits().q_upper)).any()
+
+
+# --- 4. URDF strictness ---
+
+_URDF_LINK = ('<link name="{0}"><inertial><mass value="1.0"/>'
+              '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+_URDF_JOINT = ('<joint name="{0}" type="{1}"><parent link="{2}"/><child link="{3}"/>'
+               '<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>{4}</joint>')
+_LIMIT = '<limit lower="-1" upper="1" effort="10" velocity="2"/>'
+
+
+def _urdf(tmp_path, body, close=True):
+    path = tmp_path / "arm.urdf"
+    path.write_text('<?xml version="1.0"?>\n<robot name="arm">\n' + body + ("\n</robot>\n" if close else "\n"))
+    return path
+
+
+def _arm(limit=_LIMIT, extra=""):
+    return "\n".join([_URDF_LINK.format("base"), _URDF_LINK.format("l1"), _URDF_LINK.format("l2"),
+                      _URDF_JOINT.format("j1", "revolute", "base", "l1", _LIMIT),
+                      _URDF_JOINT.format("j2", "revolute", "l1", "l2", limit), extra])
+
+
+def test_urdf_malformed_xml_is_refused(tmp_path):
+    """Before: a file missing ``</robot>`` loaded after the XML parser's silent recovery."""
+    pytest.importorskip("yourdfpy")
+    from jaxarm.urdf import load_urdf
+
+    assert load_urdf(_urdf(tmp_path, _arm()), check_mass_matrix=False).dof == 2
+    with pytest.raises(RobotSpecError, match="not well-formed XML"):
+        load_urdf(_urdf(tmp_path, _arm(), close=False), check_mass_matrix=False)
+
+
+def test_urdf_detached_cycle_and_detached_link_are_refused_by_name(tmp_path):
+    """Before: a detached cycle of links was accepted (never visited from the root)."""
+    pytest.importorskip("yourdfpy")
+    from jaxarm.urdf import load_urdf
+
+    cycle = "\n".join([_URDF_LINK.format("c1"), _URDF_LINK.format("c2"),
+                       _URDF_JOINT.format("jc1", "fixed", "c1", "c2", ""),
+                       _URDF_JOINT.format("jc2", "fixed", "c2", "c1", "")])
+    with pytest.raises(RobotSpecError, match=r"links \['c1', 'c2'\] are joined in a cycle"):
+        load_urdf(_urdf(tmp_path, _arm(extra=cycle)), check_mass_matrix=False)
+    with pytest.raises(RobotSpecError, match=r"2 root links \['base', 'lonely'\].*detached"):
+        load_urdf(_urdf(tmp_path, _arm(extra=_URDF_LINK.format("lonely"))), base_link="base",
+                  check_mass_matrix=False)
+
+
+def test_urdf_revolute_joint_without_limit(tmp_path):
+    """Before: loaded as unbounded without a word (the URDF spec requires <limit>)."""
+    pytest.importorskip("yourdfpy")
+    import numpy as np
+
+    from jaxarm.urdf import URDFSpecWarning, load_urdf
+
+    path = _urdf(tmp_path, _arm(limit=""))
+    with pytest.raises(RobotSpecError, match=r"joint 'j2' \(revolute\) has no <limit>.*strict=False"):
+        load_urdf(path, check_mass_matrix=False)
+    with pytest.raises(RobotSpecError, match="has no <limit>"):
+        jaxarm.load_robot(path, check_mass_matrix=False)
+    with pytest.warns(URDFSpecWarning, match="j2"):
+        robot = load_urdf(path, check_mass_matrix=False, strict=False)
+    assert np.isinf(np.asarray(robot.q_upper)[1]) and np.asarray(robot.q_upper)[0] == 1.0
+
+
+# --- 5. the C backend's build cache ---
+
+def _c_program(fn, *args):
+    import jax
+
+    from jaxarm import _jaxpr_c
+
+    return _jaxpr_c.CProgram(jax.make_jaxpr(fn)(*args))
+
+
+def test_c_cache_refuses_a_planted_library(tmp_path, monkeypatch):
+    """Before: an existing ``.so`` under the hash-named path was loaded unchecked (its constructor ran)."""
+    import shutil
+    import subprocess
+
+    import numpy as np
+
+    from jaxarm.errors import UntrustedCacheError
+
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("JAXARM_CACHE_DIR", str(tmp_path / "cache"))
+    x = np.arange(3.0)
+    program = _c_program(lambda v: v * 2.0 + 1.0, x)
+    assert np.array_equal(program(x)[0], x * 2.0 + 1.0)
+    library = Path(program.library_path)
+    assert library.name == "program.so" and (library.parent / "program.so.sha256").is_file()
+    assert _c_program(lambda v: v * 2.0 + 1.0, x).library_path == str(library)  # the cache is used
+
+    marker = tmp_path / "payload_ran"
+    payload = tmp_path / "payload.c"
+    payload.write_text('#include <stdio.h>\n__attribute__((constructor)) static void run(void) '
+                       f'{{ FILE *f = fopen("{marker}", "w"); if (f) fclose(f); }}\n'
+                       "void jaxarm_program(void) {}\n")
+    subprocess.run([compiler, "-shared", "-fPIC", "-o", str(library), str(payload)], check=True)
+    with pytest.raises(UntrustedCacheError, match="SHA-256 .* not the .* recorded when it was built"):
+        _c_program(lambda v: v * 2.0 + 1.0, x)
+    assert not marker.exists()
+
+    (library.parent / "program.so.sha256").unlink()  # a planted folder without the record
+    with pytest.raises(UntrustedCacheError, match="incomplete"):
+        _c_program(lambda v: v * 2.0 + 1.0, x)
+    assert not marker.exists()
+
+
+def test_c_cache_refuses_a_folder_others_can_write(tmp_path, monkeypatch):
+    import numpy as np
+
+    from jaxarm.errors import UntrustedCacheError
+
+    cache = tmp_path / "cache"
+    (cache / "c").mkdir(parents=True)
+    (cache / "c").chmod(0o777)
+    monkeypatch.setenv("JAXARM_CACHE_DIR", str(cache))
+    with pytest.raises(UntrustedCacheError, match="writable by others .*chmod go-w"):
+        _c_program(lambda v: v + 1.0, np.arange(2.0))
