@@ -42,7 +42,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
-import reprlib
+import numbers
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -608,7 +608,7 @@ def resample(data: SysIdData, rate: float, method: str = "cubic") -> SysIdData:
     """
     if method not in RESAMPLE_METHODS:
         raise ValueError(f"resample: method={method!r}; expected one of {list(RESAMPLE_METHODS)}")
-    if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+    if isinstance(rate, bool) or not (isinstance(rate, numbers.Real) and math.isfinite(rate) and rate > 0):
         raise ValueError(f"resample: rate={rate!r}; expected a finite rate > 0 [Hz]")
     t = np.asarray(data.t, dtype=np.float64)
     count = int(np.floor((t[-1] - t[0]) * rate * (1 + 1e-12))) + 1
