@@ -146,6 +146,8 @@ def test_bad_sources_and_mapping_keys_are_named(tmp_path):
         read_log({"format": "csv", "path": "x.csv", "topic": "/joint_states"})
     with pytest.raises(LogFormatError, match="expected a path or a mapping"):
         read_log(42)
+    with pytest.raises(LogFormatError, match="time=3; expected a file path"):
+        read_log({"format": "text", "time": 3, "q": "q.txt", "tau": "tau.txt"})
 
 
 # ---------------------------------------------------------------- one value per line (the Panda layout)

@@ -85,7 +85,9 @@ def read_log(source, dof: int | None = None, *, joint_names=None, base=None) -> 
     return _read_path(path, _format_of(path), dof, joint_names=joint_names)
 
 
-def _resolve(value, base):
+def _resolve(value, base, key="path"):
+    if not isinstance(value, (str, Path)) or not str(value):
+        raise LogFormatError(f"log source: {key}={_short.repr(value)}; expected a file path")
     path = Path(value).expanduser()
     return base / path if base is not None and not path.is_absolute() else path
 
@@ -304,7 +306,7 @@ def _read_text(spec, dof, base):
         if dof is not None and given != dof:
             raise LogFormatError(f"log source (format text): dof={given} but the robot has {dof} joints")
         dof = given
-    paths = {k: _resolve(spec[k], base) for k in ("time", "q", "qd", "qdd", "tau") if spec.get(k) is not None}
+    paths = {k: _resolve(spec[k], base, k) for k in ("time", "q", "qd", "qdd", "tau") if spec.get(k) is not None}
     t = _values(paths["time"]) * TIME_UNITS[spec.get("time_unit", "s")]
     count = t.shape[0]
     arrays = {}
