@@ -23,11 +23,17 @@ with optional_dependency("envs", "jaxarm.envs.reach"):
 from jaxarm import sim
 from jaxarm.envs import core
 from jaxarm.envs.render import display_available
-from jaxarm.errors import short_repr
+from jaxarm.errors import ArgumentError, short_repr
 from jaxarm.model_io import load_robot
 from jaxarm.robot import Robot
 
-__all__ = ["ReachEnv", "ReachGoalEnv", "resolve_robot", "make_core_params", "ENV_KWARGS"]
+__all__ = ["ReachEnv", "ReachGoalEnv", "ResetNeededError", "resolve_robot", "make_core_params", "ENV_KWARGS"]
+
+
+class ResetNeededError(ArgumentError, RuntimeError, gym.error.ResetNeeded):
+    """``step`` (or ``render``) was called before ``reset()``, or after the episode ended
+    (terminated or truncated) without a ``reset()``: Gymnasium's ``ResetNeeded`` contract, also a
+    ``RuntimeError`` (what ``step`` before ``reset`` raised before) and a ``jaxarm.errors.ArgumentError``."""
 
 # kwarg -> default; the env's own options (everything else of make_params is spelled the same).
 ENV_KWARGS = {
@@ -97,7 +103,7 @@ def check_action(action, n: int, env_name: str) -> np.ndarray:
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{env_name}.step: action={action!r} is not numeric; expected shape ({n},)") from None
+        raise ValueError(f"{env_name}.step: action={short_repr(action)} is not numeric; expected shape ({n},)") from None
     if a.shape != (n,):
         raise ValueError(f"{env_name}.step: action has shape {a.shape}; expected ({n},)")
     if not np.all(np.isfinite(a)):
@@ -158,9 +164,11 @@ class ReachEnv(gym.Env):
     * v0: first version (jaxarm 0.1).
     """
 
-    # "human" is offered only where a window can open, so env checkers that try every
-    # declared mode pass on headless machines too.
-    metadata = {"render_modes": ["rgb_array", "human"] if display_available() else ["rgb_array"], "render_fps": 50}
+    # The class declares "human", so gymnasium.make passes it to __init__ (which says why it cannot
+    # open a window on a headless machine) instead of wrapping HumanRendering (which needs pygame). An
+    # instance declares "human" only where a window can open, so env checkers that try every declared
+    # mode of the instance pass on headless machines too.
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
     _defaults = ENV_KWARGS
 
     def __init__(self, robot: str | Path | Robot = "rrpr", render_mode: str | None = None, **kwargs):
@@ -169,12 +177,15 @@ class ReachEnv(gym.Env):
         self.robot = self.params.robot
         n = self.robot.dof
         if render_mode == "human" and not display_available():
-            raise RuntimeError(f"{name}: render_mode='human' needs a display (none found: DISPLAY is unset); "
-                               "use render_mode='rgb_array'")
+            raise RuntimeError(f"{name}: render_mode='human' needs a display to open a window, and this machine "
+                               "has none (DISPLAY and WAYLAND_DISPLAY are unset); use render_mode='rgb_array' "
+                               "and save the frames (env.render() returns them)")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"{name}: render_mode={render_mode!r}; expected None or one of {self.metadata['render_modes']}")
+            raise ValueError(f"{name}: render_mode={short_repr(render_mode)}; expected None or one of "
+                             f"{self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.metadata = dict(self.metadata, render_fps=round(1.0 / self.params.control_dt))
+        modes = ["rgb_array", "human"] if display_available() else ["rgb_array"]
+        self.metadata = dict(self.metadata, render_modes=modes, render_fps=round(1.0 / self.params.control_dt))
         self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
         self._obs_size = core.observation_size(self.robot)
         self._slices = core.observation_slices(self.robot)
@@ -185,6 +196,7 @@ class ReachEnv(gym.Env):
         self._state = None
         self._renderer = None
         self._last = None
+        self._ended = None  # "terminated" / "truncated" once the episode has ended, until reset()
 
     def _make_observation_space(self):
         return spaces.Box(*self._obs_bounds(), dtype=np.float32)
@@ -209,6 +221,7 @@ class ReachEnv(gym.Env):
             self._key = jax.random.PRNGKey(int(self.np_random.integers(2**31 - 1)))
         self._key, sub = jax.random.split(self._key)
         self._state, obs = self._reset_fn(sub, self.params)
+        self._ended = None
         flat = np.asarray(obs)
         self._last = flat
         info = {"distance": float(core.target_distance(flat, self._slices)), "is_success": False, "diverged": False}
@@ -217,7 +230,12 @@ class ReachEnv(gym.Env):
 
     def step(self, action):
         if self._state is None:
-            raise RuntimeError(f"{type(self).__name__}.step called before reset()")
+            raise ResetNeededError(f"{type(self).__name__}.step called before reset()")
+        if self._ended is not None:
+            raise ResetNeededError(
+                f"{type(self).__name__}.step called after the episode {self._ended} "
+                f"({'at its horizon of' if self._ended == 'truncated' else 'after'} {int(self._state.steps)} "
+                "steps) without reset(); call reset() to start the next episode")
         a = check_action(action, self.robot.dof, type(self).__name__)
         self._state, packed = self._step_fn(self._state, jnp.asarray(a, dtype=self.robot.mass.dtype), self.params)
         packed = np.asarray(packed)
@@ -228,7 +246,10 @@ class ReachEnv(gym.Env):
         reward = self._reward(obs, float(outputs["reward"]), info)
         if self.render_mode == "human":
             self.render()
-        return obs, reward, bool(outputs["terminated"]), bool(outputs["truncated"]), info
+        terminated, truncated = bool(outputs["terminated"]), bool(outputs["truncated"])
+        if terminated or truncated:
+            self._ended = "terminated" if terminated else "truncated"
+        return obs, reward, terminated, truncated, info
 
     def _reward(self, obs, core_reward: float, info: dict) -> float:
         return core_reward
@@ -287,7 +308,7 @@ class ReachGoalEnv(ReachEnv):
     def __init__(self, robot: str | Path | Robot = "rrpr", render_mode: str | None = None, **kwargs):
         reward_type = kwargs.pop("reward_type", "dense")
         if reward_type not in ("dense", "sparse"):
-            raise ValueError(f"ReachGoalEnv: reward_type={reward_type!r}; expected 'dense' or 'sparse'")
+            raise ValueError(f"ReachGoalEnv: reward_type={short_repr(reward_type)}; expected 'dense' or 'sparse'")
         self.reward_type = reward_type
         self._defaults = {k: v for k, v in GOAL_KWARGS.items() if k != "reward_type"}
         super().__init__(robot, render_mode, **kwargs)
@@ -316,8 +337,15 @@ class ReachGoalEnv(ReachEnv):
 
         ``info`` is one info dict or a sequence/array of them (SB3's HER passes an array).
         """
-        ag = np.asarray(achieved_goal, dtype=np.float64)
-        dg = np.asarray(desired_goal, dtype=np.float64)
+        try:
+            ag = np.asarray(achieved_goal, dtype=np.float64)
+            dg = np.asarray(desired_goal, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ArgumentError(f"ReachGoalEnv.compute_reward: achieved_goal = {short_repr(achieved_goal)}, "
+                                f"desired_goal = {short_repr(desired_goal)}; expected numeric (..., 3) arrays") from None
+        if ag.shape != dg.shape or ag.shape[-1:] != (3,):
+            raise ArgumentError(f"ReachGoalEnv.compute_reward: achieved_goal has shape {ag.shape} and desired_goal "
+                                f"shape {dg.shape}; expected the same shape (..., 3) (one 3-D goal per row)")
         d = ag - dg
         # Elementwise, not a reduction, so a batch and a single goal round identically.
         dist = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2])

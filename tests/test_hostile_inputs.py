@@ -494,3 +494,53 @@ def test_c_cache_refuses_a_folder_others_can_write(tmp_path, monkeypatch):
     monkeypatch.setenv("JAXARM_CACHE_DIR", str(cache))
     with pytest.raises(UntrustedCacheError, match="writable by others .*chmod go-w"):
         _c_program(lambda v: v + 1.0, np.arange(2.0))
+
+
+# --- 7. envs ---
+
+def test_env_step_after_the_episode_ended_needs_a_reset():
+    """Before: stepping after truncation without a reset carried on."""
+    import gymnasium as gym
+    import numpy as np
+
+    env = gym.make("jaxarm/Reach-v0", robot="planar2", horizon=2)
+    env.reset(seed=0)
+    action = np.zeros(2, np.float32)
+    assert env.step(action)[3] is False and env.step(action)[3] is True  # truncated at the horizon
+    with pytest.raises(gym.error.ResetNeeded, match="after the episode truncated .*call reset"):
+        env.step(action)
+    env.reset(seed=1)
+    env.step(action)  # a reset starts the next episode
+    from jaxarm.envs.reach import ResetNeededError
+
+    assert issubclass(ResetNeededError, ArgumentError) and issubclass(ResetNeededError, RuntimeError)
+
+
+def test_human_rendering_on_a_headless_machine_says_there_is_no_display(monkeypatch):
+    """Before: gymnasium.make wrapped HumanRendering, which said "pygame is not installed"."""
+    import gymnasium as gym
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    from jaxarm.envs import render
+
+    if render.display_available():  # macOS / Windows always have one
+        pytest.skip("this platform always has a display")
+    with pytest.raises(RuntimeError, match="needs a display .* has none"):
+        gym.make("jaxarm/Reach-v0", robot="planar2", render_mode="human")
+    env = gym.make("jaxarm/Reach-v0", robot="planar2")
+    assert env.metadata["render_modes"] == ["rgb_array"]  # what an env checker will try here
+
+
+def test_compute_reward_names_mismatched_shapes():
+    """Before: a raw numpy broadcasting error."""
+    import numpy as np
+
+    from jaxarm.envs.reach import ReachGoalEnv
+
+    env = ReachGoalEnv(robot="planar2")
+    with pytest.raises(ArgumentError, match=r"achieved_goal has shape \(4, 3\) and desired_goal shape \(5, 3\)"):
+        env.compute_reward(np.zeros((4, 3)), np.zeros((5, 3)), {})
+    with pytest.raises(ArgumentError, match=r"shape \(4, 2\)"):
+        env.compute_reward(np.zeros((4, 2)), np.zeros((4, 2)), {})
+    assert env.compute_reward(np.zeros((4, 3)), np.ones((4, 3)), {}).shape == (4,)
