@@ -36,7 +36,7 @@ from jaxarm.sysid.data import (
     uneven_steps,
     with_derivatives,
 )
-from jaxarm.sysid.readers import read_log
+from jaxarm.sysid.readers import read_log, read_logs
 
 PANDA = Path(__file__).resolve().parents[2] / "shared" / "data" / "panda-gaz2019"
 SAVGOL_TOL = 1e-10   # relative to the signal's scale: the uneven-time filter on uniform time against scipy
@@ -84,6 +84,35 @@ def test_csv_and_npz_read_by_path_and_by_mapping_with_a_base(tmp_path, suffix):
     _same(data, load_log(tmp_path / f"log{suffix}", 3))  # the old entry point delegates
     cut = read_log({"path": f"log{suffix}", "start": 0.1, "stop": 0.2}, base=tmp_path)
     assert cut.t[0] >= 0.1 and cut.t[-1] < 0.2 and len(cut) == np.count_nonzero((data.t >= 0.1) & (data.t < 0.2))
+
+
+def test_csv_and_npz_with_their_own_names_and_time_unit(tmp_path):
+    """A lab's own header (``columns``) and time in ms (``time_unit``)."""
+    data = _log(_jittered(100), n=2)
+    header = ["stamp_ms", "pos_a", "pos_b", "vel_a", "vel_b", "eff_a", "eff_b", "temperature"]
+    table = np.column_stack([data.t * 1e3, data.q, data.qd, data.tau, np.full(100, 40.0)])
+    (tmp_path / "lab.csv").write_text(",".join(header) + "\n" + "\n".join(",".join(repr(float(x)) for x in row)
+                                                                          for row in table) + "\n")
+    columns = {"t": "stamp_ms", "q": ["pos_a", "pos_b"], "qd": ["vel_a", "vel_b"], "tau": ["eff_a", "eff_b"]}
+    back = read_log({"path": "lab.csv", "columns": columns, "time_unit": "ms"}, 2, base=tmp_path)
+    np.testing.assert_allclose(back.t, data.t, rtol=1e-15, atol=0)
+    _same(data, back, fields=("q", "qd", "tau", "qdd"))
+    with pytest.raises(LogFormatError, match=r"lab.csv: no column 'eff_c' \(columns.tau\); it has \['stamp_ms'"):
+        read_log({"path": "lab.csv", "columns": {**columns, "tau": ["eff_a", "eff_c"]}}, base=tmp_path)
+    with pytest.raises(LogFormatError, match=r"columns has unknown key\(s\) \['position'\]"):
+        read_log({"path": "lab.csv", "columns": {"position": ["pos_a"]}}, base=tmp_path)
+    np.savez(tmp_path / "lab.npz", time=data.t, positions=data.q, efforts=data.tau)
+    back = read_log({"path": "lab.npz", "columns": {"t": "time", "q": ["positions"], "tau": ["efforts"]}}, 2,
+                    base=tmp_path)
+    _same(SysIdData(t=data.t, q=data.q, tau=data.tau), back)
+    both = read_logs([{"path": "lab.csv", "columns": columns, "time_unit": "ms"},
+                      {"path": "lab.npz", "columns": {"t": "time", "q": ["positions"], "tau": ["efforts"]}}], 2,
+                     base=tmp_path)
+    assert [x.source for x in both] == [str(tmp_path / "lab.csv"), str(tmp_path / "lab.npz")]
+    assert len(read_logs({"path": "lab.npz", "columns": {
+        "t": "time", "q": ["positions"], "tau": ["efforts"]}}, base=tmp_path)) == 1  # a single source
+    with pytest.raises(LogFormatError, match="no log sources"):
+        read_logs([])
 
 
 def test_big_csv_is_read_by_numpy_and_a_bad_line_still_named(tmp_path):
@@ -172,6 +201,27 @@ def test_text_layout_round_trip_with_joint_count_given_or_inferred(tmp_path):
     _same(data, read_log({**spec, "dof": 7}, base=tmp_path / "run"))
     ms = _write_text(tmp_path / "ms", data, time_scale=1e3)
     np.testing.assert_allclose(read_log({**ms, "time_unit": "ms"}, 7, base=tmp_path / "ms").t, data.t, rtol=1e-15)
+
+
+def test_text_layout_of_one_sample_per_line(tmp_path):
+    data = _log(_jittered(50), n=3)
+    (tmp_path / "t.txt").write_text("\n".join(repr(float(x)) for x in data.t) + "\n")
+    for key, sep in (("q", " "), ("tau", ", ")):
+        (tmp_path / f"{key}.txt").write_text("\n".join(sep.join(repr(float(v)) for v in row)
+                                                        for row in getattr(data, key)) + "\n")
+    spec = {"format": "text", "layout": "rows", "time": "t.txt", "q": "q.txt", "tau": "tau.txt"}
+    _same(SysIdData(t=data.t, q=data.q, tau=data.tau), read_log(spec, 3, base=tmp_path))
+    with pytest.raises(LogFormatError, match=r"q.txt: 3 values per line; expected dof=4"):
+        read_log(spec, 4, base=tmp_path)
+    lines = (tmp_path / "q.txt").read_text().splitlines()
+    (tmp_path / "q.txt").write_text("\n".join(lines[:9] + [lines[9] + " 1.0"] + lines[10:]) + "\n")
+    with pytest.raises(LogFormatError, match=r"q.txt: line 10 has 4 values; line 1 has 3"):
+        read_log(spec, base=tmp_path)
+    (tmp_path / "q.txt").write_text("\n".join(lines[:-1]) + "\n")
+    with pytest.raises(LogFormatError, match=r"q.txt: 49 lines \(samples\); .*t.txt has 50 samples"):
+        read_log(spec, base=tmp_path)
+    with pytest.raises(LogFormatError, match=r"layout='columns'; expected one of \['values', 'rows'\]"):
+        read_log({**spec, "layout": "columns"}, base=tmp_path)
 
 
 def test_text_layout_errors_name_the_file_and_the_line(tmp_path):

@@ -4,11 +4,14 @@
 checked ``SysIdData`` (``jaxarm.sysid.data``: strictly increasing time, uneven allowed; finite
 values; one joint count). Formats (``docs/sysid-logs.md`` has every key, with examples):
 
-* ``csv``: a header row ``t, q1..qn, [qd1..qdn], [qdd1..qddn], tau1..taun``, read by numpy's C
-  parser (``numpy.loadtxt``), and row by row only to name the first bad line when that fails.
-* ``npz``: arrays ``t``, ``q``, ``tau``, optional ``qd``, ``qdd`` (no pickled objects).
-* ``text``: one file per quantity, one value per line, sample ``k`` joint ``j`` on line
-  ``n k + j`` (the layout of the Panda log of Gaz et al. 2019), plus a time file of one value per line.
+* ``csv``: a header row ``t, q1..qn, [qd1..qdn], [qdd1..qddn], tau1..taun`` (or the lab's own
+  names, given by ``columns``), read by numpy's C parser (``numpy.loadtxt``), and row by row only
+  to name the first bad line when that fails.
+* ``npz``: arrays ``t``, ``q``, ``tau``, optional ``qd``, ``qdd`` (or named by ``columns``; no
+  pickled objects).
+* ``text``: one file per quantity plus a time file; ``layout: values`` (default): one value per
+  line, sample ``k`` joint ``j`` on line ``n k + j`` (the layout of the Panda log of Gaz et al.
+  2019); ``layout: rows``: one sample per line, ``n`` values separated by spaces or commas.
 * ``ros2``: a rosbag2 directory (sqlite3 or mcap storage), or a bare ``.mcap`` or ``.db3`` file,
   with ``sensor_msgs/msg/JointState`` messages, read by ``rosbags`` (Ternaris; pure Python,
   maintained, reads both storages and bare files; the ``sysid`` extra).
@@ -28,17 +31,21 @@ import numpy as np
 
 from jaxarm.sysid.data import LogFormatError, SysIdData, _validated_log, time_slice
 
-__all__ = ["read_log", "FORMATS", "MAPPING_KEYS", "TIME_UNITS", "ROS2_SUFFIXES", "DEFAULT_TOPIC"]
+__all__ = ["read_log", "read_logs", "FORMATS", "MAPPING_KEYS", "TEXT_LAYOUTS", "TIME_UNITS", "ROS2_SUFFIXES",
+           "DEFAULT_TOPIC"]
 
 #: The ``format`` values of a mapping source.
 FORMATS = ("csv", "npz", "text", "ros2")
 #: Keys a mapping may hold for each format, besides ``format``, ``start`` and ``stop``.
 MAPPING_KEYS = {
-    "csv": ("path",),
-    "npz": ("path",),
-    "text": ("time", "q", "qd", "qdd", "tau", "dof", "time_unit"),
+    "csv": ("path", "columns", "time_unit"),
+    "npz": ("path", "columns", "time_unit"),
+    "text": ("time", "q", "qd", "qdd", "tau", "dof", "time_unit", "layout"),
     "ros2": ("path", "topic", "joint_names", "clock"),
 }
+#: The ``layout`` values of a text source: one value per line, or one sample per line.
+TEXT_LAYOUTS = ("values", "rows")
+_QUANTITIES = ("t", "q", "qd", "qdd", "tau")
 _COMMON_KEYS = ("format", "start", "stop")
 #: Seconds per unit of a text log's time file (``time_unit``).
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -85,6 +92,23 @@ def read_log(source, dof: int | None = None, *, joint_names=None, base=None) -> 
     return _read_path(path, _format_of(path), dof, joint_names=joint_names)
 
 
+def read_logs(sources, dof: int | None = None, *, joint_names=None, base=None) -> list[SysIdData]:
+    """``read_log`` of each source: a single source (path or mapping) or a list of them.
+
+    Returns:
+        one ``SysIdData`` per source, in order (filter each on its own: ``data.prepare_logs``).
+
+    Raises:
+        LogFormatError: as ``read_log``, for the first bad source; an empty list.
+    """
+    if isinstance(sources, (str, Path, Mapping)):
+        sources = [sources]
+    sources = list(sources)
+    if not sources:
+        raise LogFormatError("read_logs: no log sources given; expected a path, a mapping, or a list of them")
+    return [read_log(s, dof, joint_names=joint_names, base=base) for s in sources]
+
+
 def _resolve(value, base, key="path"):
     if not isinstance(value, (str, Path)) or not str(value):
         raise LogFormatError(f"log source: {key}={_short.repr(value)}; expected a file path")
@@ -109,12 +133,43 @@ def _format_of(path: Path) -> str:
                          "directory (a one-value-per-line text layout is read from a mapping with format: text)")
 
 
-def _read_path(path, fmt, dof, *, joint_names=None, topic=DEFAULT_TOPIC, clock="header"):
-    if fmt == "csv":
-        return _validated_log(str(path), *_csv_arrays(path), dof=dof)
-    if fmt == "npz":
-        return _validated_log(str(path), *_npz_arrays(path), dof=dof)
+def _read_path(path, fmt, dof, *, joint_names=None, topic=DEFAULT_TOPIC, clock="header", columns=None,
+               time_unit="s"):
+    if fmt in ("csv", "npz"):
+        names = _column_names(path, columns)
+        t, q, tau, qd, qdd = (_csv_arrays if fmt == "csv" else _npz_arrays)(path, names)
+        return _validated_log(str(path), t * _seconds(path, time_unit), q, tau, qd, qdd, dof=dof)
     return _read_ros2(path, topic, joint_names, clock, dof)
+
+
+def _seconds(origin, unit):
+    if unit not in TIME_UNITS:
+        raise LogFormatError(f"{origin}: time_unit={_short.repr(unit)}; expected one of {list(TIME_UNITS)}")
+    return TIME_UNITS[unit]
+
+
+def _column_names(origin, columns):
+    """``columns`` checked: {quantity: column name (t) or list of column/array names (one per joint)}."""
+    if columns is None:
+        return {}
+    if not isinstance(columns, Mapping):
+        raise LogFormatError(f"{origin}: columns={_short.repr(columns)}; expected a mapping such as "
+                             "{t: time, q: [pos1, pos2], tau: [eff1, eff2]}")
+    unknown = sorted(set(columns) - set(_QUANTITIES), key=str)
+    if unknown:
+        raise LogFormatError(f"{origin}: columns has unknown key(s) {_short.repr(unknown)}; expected {list(_QUANTITIES)}")
+    out = {}
+    for key, value in columns.items():
+        if key == "t":
+            if not isinstance(value, str):
+                raise LogFormatError(f"{origin}: columns.t={_short.repr(value)}; expected one column name")
+            out[key] = value
+        elif isinstance(value, str) or not value or not all(isinstance(v, str) for v in value):
+            raise LogFormatError(f"{origin}: columns.{key}={_short.repr(value)}; expected a list of column names, "
+                                 "one per joint")
+        else:
+            out[key] = list(value)
+    return out
 
 
 def _read_mapping(spec, dof, joint_names, base):
@@ -144,7 +199,7 @@ def _read_mapping(spec, dof, joint_names, base):
         else:
             if not path.is_file():
                 raise LogFormatError(f"{path}: no such log file")
-            data = _read_path(path, fmt, dof)
+            data = _read_path(path, fmt, dof, columns=spec.get("columns"), time_unit=spec.get("time_unit", "s"))
     if spec.get("start") is not None or spec.get("stop") is not None:
         for key in ("start", "stop"):
             if spec.get(key) is not None and not isinstance(spec[key], (int, float)):
@@ -177,7 +232,7 @@ def _text_of(path: Path, what: str) -> str:
 _CSV_WHAT = "a text CSV with a header row t, q1..qn, [qd1..qdn], [qdd1..qddn], tau1..taun"
 
 
-def _csv_arrays(path):
+def _csv_arrays(path, names=None):
     import csv
 
     text = _text_of(path, _CSV_WHAT)
@@ -209,6 +264,8 @@ def _csv_arrays(path):
                 raise LogFormatError(f"{path}: line {number}: {_short.repr(bad)} is not a number") from None
         data = np.array(rows, dtype=np.float64).reshape(-1, len(header))
     columns = {name: data[:, k] for k, name in enumerate(header)}
+    if names:
+        return _named_columns(path, columns, names, "column", header)
 
     def group(prefix, required):
         keys = sorted((k for k in columns if k.startswith(prefix) and k[len(prefix):].isdigit()),
@@ -229,6 +286,42 @@ def _csv_arrays(path):
     return columns["t"], group("q", True), group("tau", True), group("qd", False), group("qdd", False)
 
 
+def _named_columns(path, columns, names, what, available):
+    """(t, q, tau, qd, qdd) by the names in ``names`` (``_column_names``); a quantity it leaves out
+    takes the default names (``t``; ``q1..qn`` and so on)."""
+    def one(name, key):
+        if name not in columns:
+            raise LogFormatError(f"{path}: no {what} {name!r} (columns.{key}); it has {_short.repr(list(available))}")
+        return np.asarray(columns[name], dtype=np.float64)
+
+    def default(key):
+        keys = sorted((k for k in columns if k.startswith(key) and k[len(key):].isdigit()), key=lambda k: int(k[len(key):]))
+        if keys and keys != [f"{key}{j + 1}" for j in range(len(keys))]:
+            raise LogFormatError(f"{path}: {what}s {_short.repr(keys)} are not {key}1..{key}{len(keys)}: a joint "
+                                 f"{what} is missing")
+        return keys or ([key] if key in columns and np.ndim(columns[key]) == 2 else [])
+
+    t = one(names.get("t", "t"), "t")
+    out = {}
+    for key in ("q", "qd", "qdd", "tau"):
+        given = names.get(key) or default(key)
+        if not given:
+            if key in ("q", "tau"):
+                raise LogFormatError(f"{path}: no columns.{key} and no {key}1..{key}n {what}s; it has "
+                                     f"{_short.repr(list(available))}")
+            out[key] = None
+            continue
+        arrays = [one(name, key) for name in given]
+        if len(arrays) == 1 and arrays[0].ndim == 2:
+            out[key] = arrays[0]  # one (N, n) array of an NPZ
+        elif any(a.ndim != 1 for a in arrays):
+            raise LogFormatError(f"{path}: columns.{key} names {what}s of shapes {[a.shape for a in arrays]}; "
+                                 "expected one (N,) column per joint, or one (N, n) array")
+        else:
+            out[key] = np.stack(arrays, axis=1)
+    return t, out["q"], out["tau"], out["qd"], out["qdd"]
+
+
 def _is_number(text: str) -> bool:
     try:
         float(text)
@@ -237,7 +330,7 @@ def _is_number(text: str) -> bool:
         return False
 
 
-def _npz_arrays(path):
+def _npz_arrays(path, names=None):
     try:
         archive = np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as err:
@@ -248,7 +341,7 @@ def _npz_arrays(path):
                              "t, q, [qd], [qdd], tau")
     with archive:
         missing = [k for k in ("t", "q", "tau") if k not in archive.files]
-        if missing:
+        if missing and not names:
             raise LogFormatError(f"{path}: missing array(s) {missing}; it holds {_short.repr(archive.files)} "
                                  "(expected t, q, [qd], [qdd], tau)")
 
@@ -264,6 +357,8 @@ def _npz_arrays(path):
                 raise LogFormatError(f"{path}: array {key!r} has dtype {value.dtype}; expected a numeric array")
             return np.asarray(value, dtype=np.float64)
 
+        if names:
+            return _named_columns(path, {k: get(k) for k in archive.files}, names, "array", archive.files)
         return get("t"), get("q"), get("tau"), get("qd"), get("qdd")
 
 
@@ -291,6 +386,33 @@ def _values(path: Path) -> np.ndarray:
     raise LogFormatError(f"{path}: cannot be read as one number per line")  # unreachable in practice
 
 
+def _rows(path: Path) -> np.ndarray:
+    """(L, k) the numbers of a one-sample-per-line file: k values per line, separated by whitespace
+    or commas (trailing blank lines allowed, no others)."""
+    if not path.is_file():
+        raise LogFormatError(f"{path}: no such file")
+    lines = _text_of(path, "text with one sample per line").splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines:
+        raise LogFormatError(f"{path}: empty file; expected one sample per line")
+    fields = [line.replace(",", " ").split() for line in lines]
+    width = len(fields[0])
+    for number, row in enumerate(fields, start=1):
+        if len(row) != width:
+            raise LogFormatError(f"{path}: line {number} has {len(row)} values; line 1 has {width} (one sample per "
+                                 "line, the same joints on every line)")
+    try:
+        return np.array(fields, dtype=np.float64).reshape(len(lines), width)
+    except ValueError:
+        pass
+    for number, row in enumerate(fields, start=1):
+        bad = [x for x in row if not _is_number(x)]
+        if bad:
+            raise LogFormatError(f"{path}: line {number}: {_short.repr(bad[0])} is not a number")
+    raise LogFormatError(f"{path}: cannot be read as one sample per line")  # unreachable in practice
+
+
 def _read_text(spec, dof, base):
     for key in ("time", "q", "tau"):
         if key not in spec:
@@ -306,6 +428,10 @@ def _read_text(spec, dof, base):
         if dof is not None and given != dof:
             raise LogFormatError(f"log source (format text): dof={given} but the robot has {dof} joints")
         dof = given
+    layout = spec.get("layout", "values")
+    if layout not in TEXT_LAYOUTS:
+        raise LogFormatError(f"log source (format text): layout={_short.repr(layout)}; expected one of "
+                             f"{list(TEXT_LAYOUTS)} (one value per line, or one sample per line)")
     paths = {k: _resolve(spec[k], base, k) for k in ("time", "q", "qd", "qdd", "tau") if spec.get(k) is not None}
     t = _values(paths["time"]) * TIME_UNITS[spec.get("time_unit", "s")]
     count = t.shape[0]
@@ -315,6 +441,15 @@ def _read_text(spec, dof, base):
             arrays[key] = None
             continue
         path = paths[key]
+        if layout == "rows":
+            table = _rows(path)
+            if dof is not None and table.shape[1] != dof:
+                raise LogFormatError(f"{path}: {table.shape[1]} values per line; expected dof={dof}")
+            if table.shape[0] != count:
+                raise LogFormatError(f"{path}: {table.shape[0]} lines (samples); {paths['time']} has {count} samples")
+            dof = table.shape[1]
+            arrays[key] = table
+            continue
         flat = _values(path)
         if dof is None:
             if flat.shape[0] % count:
