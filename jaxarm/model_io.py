@@ -135,7 +135,7 @@ def load_yaml(text: str, origin: str, error: type[Exception] = RobotSpecError):
     except _AliasBudgetExceeded as err:
         raise error(f"{origin}: {err}") from None
     except yaml.YAMLError as err:
-        message = str(err)
+        message = " ".join(str(err).replace('in "<unicode string>", ', "").split())
         if len(message) > 600:
             message = message[:600] + " ..."
         raise error(f"{origin}: not valid YAML: {message}") from None

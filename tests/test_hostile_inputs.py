@@ -293,7 +293,7 @@ def test_npz_archives_are_checked_and_pickle_free(tmp_path):
     np.savez(tmp_path / "ok.npz", leaf_0000=np.ones((2, 3)))
     assert load_tree(tmp_path / "ok.npz", like)["w"].shape == (2, 3)
     (tmp_path / "garbage.npz").write_bytes(b"\x00" * 100)
-    with pytest.raises(CheckpointError, match="unreadable parameter archive"):
+    with pytest.raises(CheckpointError, match="not an .npz archive of arrays"):
         load_tree(tmp_path / "garbage.npz", like)
     data = (tmp_path / "ok.npz").read_bytes()
     (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])

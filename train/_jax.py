@@ -218,7 +218,13 @@ def load_tree(path: Path, like):
             leaves = [data[name] for name in expected]
     except CheckpointError:
         raise
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as err:
+    except ValueError as err:
+        if "pickled" in str(err):  # not a zip: numpy would have to unpickle it, which jaxarm never does
+            raise CheckpointError(f"{path}: not an .npz archive of arrays (numpy would have to unpickle it, "
+                                  "and jaxarm never loads pickles); expected an .npz written by jaxarm-train") from None
+        raise CheckpointError(f"{path}: unreadable parameter archive ({type(err).__name__}: "
+                              f"{str(err)[:200]}); expected an .npz written by jaxarm-train") from None
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as err:
         raise CheckpointError(f"{path}: unreadable parameter archive ({type(err).__name__}: "
                               f"{str(err)[:200]}); expected an .npz written by jaxarm-train") from None
     ref, treedef = jax.tree.flatten(like)
