@@ -416,7 +416,7 @@ def local_polynomial(t, x, window: int, polyorder: int, derivatives: Sequence[in
     Args:
         t: (N,) strictly increasing times [s]; x: (N,) or (N, ...) samples.
         window: odd number of samples > polyorder; polyorder: degree >= 0.
-        derivatives: the orders ``d`` to return, each in 0..polyorder.
+        derivatives: the orders ``d`` >= 0 to return (above ``polyorder`` the derivative is 0, as in scipy).
 
     Returns:
         a tuple with one array shaped like ``x`` per order, in ``x``'s units per s^d.
@@ -430,8 +430,8 @@ def local_polynomial(t, x, window: int, polyorder: int, derivatives: Sequence[in
         raise ValueError(f"local_polynomial: t has shape {t.shape} and x {x.shape}; expected (N,) and (N, ...)")
     _check_window("local_polynomial", t.shape[0], window, polyorder)
     orders = [int(d) for d in derivatives]
-    if any(not 0 <= d <= polyorder for d in orders):
-        raise ValueError(f"local_polynomial: derivatives={orders}; each must be in 0..polyorder={polyorder}")
+    if any(d < 0 for d in orders):
+        raise ValueError(f"local_polynomial: derivatives={orders}; expected orders >= 0")
     steps = np.diff(t)
     if np.any(~np.isfinite(t)) or np.any(steps <= 0):
         raise ValueError("local_polynomial: t must be finite and strictly increasing")
@@ -521,13 +521,22 @@ def with_derivatives(data: SysIdData, window: int = 31, polyorder: int = 4,
         use = "velocity" if data.qd is not None and data.qdd is None else "position"
     if use == "velocity" and data.qd is None:
         raise ValueError(f"with_derivatives: derivatives_from='velocity' but {_name(data)} has no logged qd")
-    if use == "position":
-        q, qd, qdd = estimate_derivatives(data.t, data.q, window, polyorder)
-    else:
+    if uneven_steps(data.t) is not None:  # one design per window for every channel: one local_polynomial call
         _check_window("with_derivatives", len(data), window, polyorder)
-        (q,) = _filtered(data.t, data.q, window, polyorder, (0,))
-        qd, qdd = _filtered(data.t, data.qd, window, polyorder, (0, 1))
-    tau = _filtered(data.t, data.tau, window, polyorder, (0,))[0] if filter_torque else data.tau
+        n = data.dof
+        channels = [data.q] + ([data.qd] if use == "velocity" else []) + ([data.tau] if filter_torque else [])
+        d0, d1, d2 = local_polynomial(data.t, np.concatenate(channels, axis=1), window, polyorder, (0, 1, 2))
+        q = d0[:, :n]
+        qd, qdd = (d0[:, n:2 * n], d1[:, n:2 * n]) if use == "velocity" else (d1[:, :n], d2[:, :n])
+        tau = d0[:, -n:] if filter_torque else data.tau
+    else:
+        if use == "position":
+            q, qd, qdd = estimate_derivatives(data.t, data.q, window, polyorder)
+        else:
+            _check_window("with_derivatives", len(data), window, polyorder)
+            (q,) = _filtered(data.t, data.q, window, polyorder, (0,))
+            qd, qdd = _filtered(data.t, data.qd, window, polyorder, (0, 1))
+        tau = _filtered(data.t, data.tau, window, polyorder, (0,))[0] if filter_torque else data.tau
     out = SysIdData(t=data.t, q=q, tau=tau, qd=qd, qdd=qdd, source=data.source)
     if trim:
         half = window // 2
