@@ -452,7 +452,7 @@ def test_each_log_is_filtered_on_its_own():
     across = prepare_logs([joined], **kw1, trim=False)[0]
     ours = prepare_logs([first, second], **kw1, trim=False)
     assert np.max(np.abs(across.qdd[len(first) - 5:len(first)] - ours[0].qdd[-5:])) > 1.0
-    with pytest.raises(ValueError, match=r"prepare_logs: log 1 \(run 2\): estimate_derivatives: 700 samples < "
+    with pytest.raises(ValueError, match=r"prepare_logs: log 1 \(run 2\): with_derivatives: 700 samples < "
                                          r"window=701"):
         prepare_logs([first, second], window=701, polyorder=3)
 
