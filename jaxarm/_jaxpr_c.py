@@ -620,6 +620,8 @@ def _private_directory(path: str) -> None:
     parent = os.path.dirname(path)
     for folder in (parent, path):
         try:
+            if folder == parent:
+                os.makedirs(os.path.dirname(parent) or ".", exist_ok=True)  # e.g. ~/.cache (not checked)
             os.mkdir(folder, 0o700)
         except FileExistsError:
             pass

@@ -170,7 +170,7 @@ def _float(origin: str, what: str, value, default: float) -> float:
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise RobotSpecError(f"{origin}: {what} = {value!r}: expected a number") from None
+        raise RobotSpecError(f"{origin}: {what} = {short_repr(value)}: expected a number") from None
     if math.isnan(value):
         raise RobotSpecError(f"{origin}: {what} = {value!r}: expected a number, not NaN")
     return value

@@ -14,7 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
-import yaml
+from jaxarm.errors import CheckpointError
+from jaxarm.model_io import load_yaml
 
 __all__ = ["main", "summarise"]
 
@@ -23,7 +24,7 @@ def summarise(run_dir: Path) -> dict:
     """Best / first-95 % / total figures of one run folder."""
     run_dir = Path(run_dir)
     evals = json.loads((run_dir / "evaluations.json").read_text())
-    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    config = load_yaml((run_dir / "config.yaml").read_text(), str(run_dir / "config.yaml"), CheckpointError)
     progress = json.loads((run_dir / "progress.json").read_text())
     best = max(evals, key=lambda e: (e["success_rate"], -e["distance_mean"]))
     first = next((e for e in evals if e["success_rate"] >= 0.95), None)
