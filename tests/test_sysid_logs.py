@@ -31,6 +31,7 @@ from jaxarm.sysid.data import (
     local_polynomial,
     prepare_logs,
     resample,
+    split_at_gaps,
     split_blocks,
     time_slice,
     uneven_steps,
@@ -475,6 +476,17 @@ def test_split_blocks_and_time_slice():
         time_slice(gap, 2.0, 4.0)
     with pytest.raises(ValueError, match="folds=0"):
         split_blocks(data, 0)
+
+
+def test_split_at_gaps_makes_each_stretch_a_log_of_its_own():
+    t = np.r_[0.001 * np.arange(300), 2.0 + 0.001 * np.arange(200), 3.0 + 0.001 * np.arange(100)]
+    data = SysIdData(t=t, q=np.sin(t)[:, None], tau=np.cos(t)[:, None], source="dropouts.csv")
+    pieces = split_at_gaps(data, 0.05)
+    assert [len(p) for p in pieces] == [300, 200, 100] and all(p.source == "dropouts.csv" for p in pieces)
+    np.testing.assert_array_equal(np.concatenate([p.t for p in pieces]), t)
+    assert len(split_at_gaps(data, 5.0)) == 1
+    with pytest.raises(ValueError, match="max_step=0"):
+        split_at_gaps(data, 0)
 
 
 def test_resample_onto_a_uniform_grid():

@@ -71,6 +71,7 @@ __all__ = [
     "resample",
     "RESAMPLE_METHODS",
     "split_blocks",
+    "split_at_gaps",
     "time_slice",
 ]
 
@@ -647,6 +648,23 @@ def time_slice(data: SysIdData, start: float | None = None, stop: float | None =
         raise ValueError(f"time_slice: [{start!r}, {stop!r}) s holds {max(hi - lo, 0)} sample(s) of {_name(data)} "
                          f"(t from {float(t[0]):.9g} to {float(t[-1]):.9g} s); expected at least 2")
     return data.slice(lo, hi)
+
+
+def split_at_gaps(data: SysIdData, max_step: float) -> list[SysIdData]:
+    """The log cut where a time step exceeds ``max_step`` [s]: one log per stretch without a gap.
+
+    A window of the derivative filter that spans a dropout (a lost connection, a paused
+    recording) fits one polynomial across it; cut there and ``prepare_logs`` the pieces instead,
+    so the gap is a seam that no filter crosses. Every sample is kept, in one piece or another.
+
+    Raises:
+        ValueError: ``max_step`` not a positive number.
+    """
+    if isinstance(max_step, bool) or not (isinstance(max_step, numbers.Real) and max_step > 0):
+        raise ValueError(f"split_at_gaps: max_step={max_step!r}; expected a step > 0 [s]")
+    cuts = np.flatnonzero(np.diff(data.t) > max_step) + 1
+    edges = [0, *cuts.tolist(), len(data)]
+    return [data.slice(lo, hi) for lo, hi in zip(edges[:-1], edges[1:])]
 
 
 def split_blocks(data: SysIdData, folds: int) -> list[SysIdData]:
