@@ -67,6 +67,7 @@ __all__ = [
     "local_polynomial",
     "estimate_derivatives",
     "with_derivatives",
+    "DERIVATIVES_FROM",
     "prepare_logs",
     "resample",
     "RESAMPLE_METHODS",
