@@ -28,7 +28,8 @@ class Killed(BaseException):
 
 
 CONFIGS = {
-    # 16 envs x 20 steps = 320-step rollouts; checkpoint_freq 3000 falls inside the 10th rollout.
+    # 16 envs x 20 steps = 320-step rollouts; checkpoint_freq 3000 falls inside the 10th rollout, and
+    # the checkpoint (3200) is no multiple of eval_freq (a resume once shifted later evaluations to 5200).
     "sb3_ppo": """
 env_id: jaxarm/Reach-v0
 env_kwargs: {robot: planar2, action_mode: pd, horizon: 20, success_threshold: 0.2}
@@ -36,7 +37,7 @@ algo: PPO
 n_envs: 16
 total_timesteps: 6400
 algo_kwargs: {n_steps: 20, batch_size: 160, n_epochs: 2, policy_kwargs: {net_arch: [16]}}
-eval_freq: 3200
+eval_freq: 2000
 checkpoint_freq: 3000
 """,
     # fused Adam as in configs/quick.yaml (the demo): its optimizer state is saved and resumed too.
@@ -62,6 +63,15 @@ eval_freq: 960
 checkpoint_freq: 1000
 """,
 }
+
+
+def _uninterrupted_evaluations(config):
+    """The steps an uninterrupted run evaluates at: the first step at or past each multiple of
+    eval_freq (SB3 steps n_envs at a time, the jitted backends a whole update), and the last step."""
+    kw, total, freq = config["algo_kwargs"], config["total_timesteps"], config["eval_freq"]
+    grain = config["n_envs"] * (kw["n_steps"] if config["algo"].startswith("jax.") else 1)
+    steps = [-(-k * freq // grain) * grain for k in range(1, total // freq + 1)]
+    return sorted({s for s in steps if s < total} | {total})
 
 
 def _config(tmp_path, text):
@@ -100,4 +110,17 @@ def test_resume_after_kill_stops_at_total_timesteps(tmp_path, monkeypatch, name)
     assert progress["segments"] == [0, killed_at]
     evals = [e["timesteps"] for e in json.loads((run / "evaluations.json").read_text())]
     assert evals == sorted(set(evals)) and evals[-1] == config["total_timesteps"], evals
+    assert evals == _uninterrupted_evaluations(config), evals
     assert json.loads((run / "eval.json").read_text())["train_timesteps"] == config["total_timesteps"]
+
+
+def test_episodes_past_a_checkpoint_are_not_counted_twice(tmp_path):
+    """A run killed at step 176 past its checkpoint (3200) logged episodes in monitor_0 that the
+    resumed segment (monitor_1, from 3200) logs again: the learning curve counts them once."""
+    from jaxarm.train.run import _read_monitors
+
+    header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,distance\n'
+    (tmp_path / "monitor_0.monitor.csv").write_text(header + "".join(f"-1.0,{n},0.0,False,0.5\n" for n in [1600, 1600, 176]))
+    (tmp_path / "monitor_1.monitor.csv").write_text(header + "-1.0,1600,0.0,True,0.01\n")
+    steps, success, _ = _read_monitors(tmp_path, [0, 3200])
+    assert steps.tolist() == [1600, 3200, 4800] and success.tolist() == [0, 0, 1]

@@ -345,9 +345,13 @@ def _read_monitors(run_dir: Path, segments: list[int]):
             f.readline()  # the JSON header line
             rows = list(csv.DictReader(f))
         lengths = np.array([float(r["l"]) for r in rows])
-        steps.append(start + np.cumsum(lengths))
-        success.append(np.array([r["is_success"] in ("True", "1", "1.0") for r in rows], dtype=float))
-        returns.append(np.array([float(r["r"]) for r in rows]))
+        # A segment killed after its last checkpoint logged episodes the next segment repeats from
+        # that checkpoint: they are kept in the file but not counted twice.
+        end = segments[k + 1] if k + 1 < len(segments) else np.inf
+        keep = start + np.cumsum(lengths) <= end
+        steps.append((start + np.cumsum(lengths))[keep])
+        success.append(np.array([r["is_success"] in ("True", "1", "1.0") for r in rows], dtype=float)[keep])
+        returns.append(np.array([float(r["r"]) for r in rows])[keep])
     if not steps:
         return np.zeros(0), np.zeros(0), np.zeros(0)
     return np.concatenate(steps), np.concatenate(success), np.concatenate(returns)

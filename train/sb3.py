@@ -149,9 +149,11 @@ def _callback(folder):
     class RunCallback(BaseCallback):
         def __init__(self):
             super().__init__()
+            # The next multiples of the frequencies, as in an uninterrupted run (a resumed run starts at a
+            # checkpoint, which need not be a multiple: start + eval_freq shifted every later evaluation).
             start = folder.progress["num_timesteps"]
-            self.next_ckpt = start + config["checkpoint_freq"]
-            self.next_eval = start + config["eval_freq"]
+            self.next_ckpt = (start // config["checkpoint_freq"] + 1) * config["checkpoint_freq"]
+            self.next_eval = (start // config["eval_freq"] + 1) * config["eval_freq"]
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
