@@ -116,6 +116,15 @@ def test_csv_and_npz_with_their_own_names_and_time_unit(tmp_path):
         read_logs([])
 
 
+def test_csv_extra_columns_are_never_parsed_and_repeated_names_refused(tmp_path):
+    (tmp_path / "a.csv").write_text('t,q1,tau1,status,note\n0,1,2,ok,"a, b"\n0.1,1.5,2.5,fault,x\n')
+    back = read_log(tmp_path / "a.csv", 1)
+    np.testing.assert_array_equal(back.q[:, 0], [1.0, 1.5])
+    (tmp_path / "b.csv").write_text("t,q1,tau1,q1\n0,1,2,3\n0.1,1,2,3\n")
+    with pytest.raises(LogFormatError, match=r"b.csv: the header repeats column\(s\) \['q1'\]"):
+        read_log(tmp_path / "b.csv")
+
+
 def test_big_csv_is_read_by_numpy_and_a_bad_line_still_named(tmp_path):
     data = _log(0.001 * np.arange(20000), n=7)
     path = save_log(tmp_path / "big.csv", data)

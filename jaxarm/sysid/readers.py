@@ -23,6 +23,7 @@ errors, not skipped). Values echoed in messages are shortened with ``reprlib``.
 
 from __future__ import annotations
 
+import re
 import reprlib
 from collections.abc import Mapping
 from pathlib import Path
@@ -229,6 +230,7 @@ def _text_of(path: Path, what: str) -> str:
                              f"UTF-8 text); expected {what}") from None
 
 
+_DEFAULT_COLUMN = re.compile(r"t|(q|qd|qdd|tau)\d+")
 _CSV_WHAT = "a text CSV with a header row t, q1..qn, [qd1..qdn], [qdd1..qddn], tau1..taun"
 
 
@@ -240,16 +242,21 @@ def _csv_arrays(path, names=None):
     if not lines or not lines[0].strip():
         raise LogFormatError(f"{path}: empty file; expected a header row t, q1..qn, tau1..taun")
     header = [h.strip() for h in next(csv.reader([lines[0]]))]
+    named = {names.get("t", "t")} if names else {"t"}
+    for key in ("q", "qd", "qdd", "tau"):
+        named |= set((names or {}).get(key) or ())
+    wanted = [k for k, h in enumerate(header) if h in named or _DEFAULT_COLUMN.fullmatch(h)]
+    repeated = sorted({header[k] for k in wanted if header.count(header[k]) > 1})
+    if repeated:
+        raise LogFormatError(f"{path}: the header repeats column(s) {_short.repr(repeated)}")
     body = [line for line in lines[1:] if line.strip()]
     data = None
-    if body:
-        try:  # numpy's C parser; on any failure the row-by-row pass below names the line
-            data = np.loadtxt(body, delimiter=",", dtype=np.float64, ndmin=2, comments=None)
-            if data.shape[1] != len(header):
-                data = None
+    if body and wanted and all(line.count(",") == len(header) - 1 for line in body):
+        try:  # numpy's C parser, on the columns used; on any failure the row-by-row pass below names the line
+            data = np.loadtxt(body, delimiter=",", dtype=np.float64, ndmin=2, comments=None, usecols=wanted)
         except ValueError:
             data = None
-    if data is None:
+    if data is None:  # other columns (a status string, a comment) are never parsed
         rows = []
         for number, row in enumerate(csv.reader(lines[1:]), start=2):
             if not row or not "".join(row).strip():
@@ -257,13 +264,14 @@ def _csv_arrays(path, names=None):
             if len(row) != len(header):
                 raise LogFormatError(f"{path}: line {number} has {len(row)} fields; the header has {len(header)} "
                                      "(mismatched lengths)")
+            fields = [row[k] for k in wanted]
             try:
-                rows.append([float(x) if x.strip() else np.nan for x in row])
+                rows.append([float(x) if x.strip() else np.nan for x in fields])
             except ValueError:
-                bad = next(x for x in row if x.strip() and not _is_number(x))
+                bad = next(x for x in fields if x.strip() and not _is_number(x))
                 raise LogFormatError(f"{path}: line {number}: {_short.repr(bad)} is not a number") from None
-        data = np.array(rows, dtype=np.float64).reshape(-1, len(header))
-    columns = {name: data[:, k] for k, name in enumerate(header)}
+        data = np.array(rows, dtype=np.float64).reshape(-1, len(wanted))
+    columns = {header[k]: data[:, i] for i, k in enumerate(wanted)}
     if names:
         return _named_columns(path, columns, names, "column", header)
 
