@@ -107,6 +107,10 @@ def _load_model(key, value):
 
 
 def _run(cfg: dict, output: Path | None, progress: bool) -> dict:
+    if cfg["_logs"]:  # real logs: several logs, joint models, cross-validated regularised fit
+        from jaxarm.sysid.log_identification import identify
+
+        return identify(cfg, Path(output or cfg["output"]), progress)
     started = time.perf_counter()
     synthetic = not cfg["_log"]
     models = _models(cfg)
@@ -547,7 +551,8 @@ def main(argv=None) -> int:
         print(f"jaxarm-sysid: error: {err}", file=sys.stderr)
         return 2
     shown = {k: v for k, v in metrics.items()
-             if not isinstance(v, (list, dict)) or k in ("samples", "fit_convergence", "iv")}
+             if not isinstance(v, (list, dict)) or k in ("samples", "fit_convergence", "iv", "cv_pooled_rmse",
+                                                         "cv_reduction_vs_initial", "regularization")}
     if "coverage" in metrics:
         shown["coverage"] = {k: v for k, v in metrics["coverage"].items() if k != "mean_z"}
     print(json.dumps(shown, indent=2))

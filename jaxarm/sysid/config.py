@@ -22,6 +22,9 @@ from __future__ import annotations
 import copy
 import sys
 
+from jaxarm import errors as _errors
+from jaxarm.errors import short_repr
+
 __all__ = ["ConfigError", "validate", "ESTIMATORS", "LEAST_SQUARES", "SOLVERS"]
 
 ESTIMATORS = ("ols", "wls", "iv", "simulation_error")
@@ -37,6 +40,9 @@ _DATA_SYNTHETIC = {
     "torque_noise": (NUMBER, 0.0), "method": (str, "inverse_dynamics"), "derivatives": (str, "exact"),
 }
 _DATA_LOG = {"path": (str, None), "heldout_path": (str, None)}
+# Real logs (jaxarm.sysid.log_identification): several logs, held-out logs or a held-out time block.
+_DATA_LOGS = {"logs": (list, None), "heldout_logs": (list, None), "heldout_block": (dict, None),
+              "joint_names": (list, None)}
 _DATA_COMMON = {"integrator": (str, "rk4"), "substeps": (int, 4), "dynamics": (str, "reference"), "filter": _FILTER}
 _FIT_LINEAR = {"steps": (int, 300), "solver": (str, "lm"), "tol": (NUMBER, 1e-14), "chi2_tol": (NUMBER, 1e-4)}
 _FIT_SHOOTING = {"steps": (int, 50), "free": (list, None), "initial_factors": (list, None), "window": (int, 20),
@@ -50,17 +56,23 @@ SCHEMA = {
     "estimator": (str, "wls"),
     "excitation": {"harmonics": (int, 5), "period": (NUMBER, 10.0), "margin": (NUMBER, 0.1),
                    "optimize_steps": (int, 0)},
-    "data": {**_DATA_SYNTHETIC, **_DATA_LOG, **_DATA_COMMON},
+    "data": {**_DATA_SYNTHETIC, **_DATA_LOG, **_DATA_LOGS, **_DATA_COMMON},
     "heldout": {"duration": (NUMBER, 10.0), "start": (NUMBER, 3.3)},
     "prior": {"perturbation": (NUMBER, None), "robot": (str, None)},
     "fit": {**_FIT_LINEAR, **_FIT_SHOOTING},
     "iv": {"iterations": (int, 3), "tol": (NUMBER, 0.05), "frequency": (NUMBER, 20.0), "damping_ratio": (NUMBER, 1.0)},
     "free_simulation": {"enabled": (bool, True), "horizon": (int, 50), "stride": (int, 1)},
     "coverage": {"draws": (int, 0)},
+    # Real logs only (data.logs):
+    "joint_model": (dict, None),
+    "regularization": {"weight": ((int, float, str), "cv"), "grid": (list, None), "folds": (int, 3),
+                       "rule": (str, "min")},
+    "compare": (list, None),
 }
+_LOGS_ONLY = ("joint_model", "regularization", "compare")
 
 
-class ConfigError(ValueError):
+class ConfigError(_errors.ConfigError):
     """A ``jaxarm-sysid`` config is invalid (the message names the key and what was expected)."""
 
 
@@ -70,6 +82,8 @@ def _type_name(types) -> str:
              dict: "a mapping"}
     if types == NUMBER:
         return "a number"
+    if set(types) == {int, float, str}:
+        return "a number or a string"
     return " or ".join(names[t] for t in types)
 
 
@@ -80,19 +94,19 @@ def _check_leaf(path, value, types):
     if bool in types:
         if isinstance(value, bool):
             return value
-        raise ConfigError(f"{path}={value!r}; expected {_type_name(types)}")
+        raise ConfigError(f"{path}={short_repr(value)}; expected {_type_name(types)}")
     if isinstance(value, bool):  # YAML true/false is not a number
-        raise ConfigError(f"{path}={value!r}; expected {_type_name(types)}")
+        raise ConfigError(f"{path}={short_repr(value)}; expected {_type_name(types)}")
     if int in types and float not in types and isinstance(value, float) and value.is_integer():
         return int(value)
     if not isinstance(value, types):
-        raise ConfigError(f"{path}={value!r}; expected {_type_name(types)}")
+        raise ConfigError(f"{path}={short_repr(value)}; expected {_type_name(types)}")
     return value
 
 
 def _walk(section: dict, schema: dict, prefix: str) -> dict:
     if not isinstance(section, dict):
-        raise ConfigError(f"{prefix or 'config'}={section!r}; expected a mapping with keys {sorted(schema)}")
+        raise ConfigError(f"{prefix or 'config'}={short_repr(section)}; expected a mapping with keys {sorted(schema)}")
     unknown = sorted(set(section) - set(schema), key=str)
     if unknown:
         where = f"{prefix}: " if prefix else ""
@@ -136,7 +150,16 @@ def validate(config, origin: str = "config", warn=None) -> dict:
         raise ConfigError(f"{origin}: expected a mapping at the top level; got {type(config).__name__}")
     cfg = _walk(copy.deepcopy(config), SCHEMA, "")
     data = cfg.get("data", {})
-    log = data.get("path") is not None
+    logs = data.get("logs") is not None
+    if logs and data.get("path") is not None:
+        raise ConfigError("give data.logs (a list of logs) or data.path (one log), not both")
+    if not logs:
+        _reject(data, _DATA_LOGS, "data", "goes with data.logs (a list of logs: jaxarm.sysid.log_identification); "
+                "data.path is the single-log form without it")
+        for key in _LOGS_ONLY:
+            if key in cfg:
+                raise ConfigError(f"{key}: goes with data.logs (real logs: jaxarm.sysid.log_identification)")
+    log = data.get("path") is not None or logs
     estimator = cfg.get("estimator", "wls")
     if estimator not in ESTIMATORS:
         raise ConfigError(f"estimator={estimator!r}; expected one of {list(ESTIMATORS)}")
@@ -211,7 +234,10 @@ def validate(config, origin: str = "config", warn=None) -> dict:
             if key not in given_filter:
                 cfg["data"]["filter"][key] = value
     _check_values(cfg)
+    if logs:
+        _check_logs(cfg)
     cfg["_log"] = log
+    cfg["_logs"] = logs
     cfg["_filter_given"] = sorted(given_filter)
     return cfg
 
@@ -242,3 +268,64 @@ def _check_values(cfg):
         raise ConfigError(f"coverage.draws={draws} needs synthetic data (no data.path), data.torque_noise > 0 "
                           f"(got {float(data['torque_noise'])!r}) and estimator 'ols', 'wls' or 'iv' (got "
                           f"{cfg['estimator']!r}): the truth and the noise floor must be known")
+
+
+_HELDOUT_BLOCK = ("log", "start", "stop")
+
+
+def _check_logs(cfg):
+    """The real-log keys (``data.logs`` and what goes with it)."""
+    data = cfg["data"]
+    if cfg["estimator"] not in ("ols", "wls"):
+        raise ConfigError(f"estimator={cfg['estimator']!r}: with data.logs use 'wls' or 'ols' (the linear estimate "
+                          "reported beside the regularised consistent fit)")
+    for key in ("logs", "heldout_logs"):
+        entries = data[key]
+        if entries is None:
+            continue
+        if key == "logs" and not entries:
+            raise ConfigError("data.logs=[]: expected at least one log (a path or a mapping with 'format')")
+        for k, entry in enumerate(entries):
+            if not isinstance(entry, (str, dict)):
+                raise ConfigError(f"data.{key}[{k}]={short_repr(entry)}; expected a path or a mapping "
+                                  "(e.g. {format: text, time: ..., q: ..., tau: ...})")
+    block = data["heldout_block"]
+    if block is not None:
+        unknown = sorted(set(block) - set(_HELDOUT_BLOCK), key=str)
+        if unknown:
+            raise ConfigError(f"data.heldout_block: unknown key(s) {unknown}; valid: {list(_HELDOUT_BLOCK)}")
+        for key in ("start", "stop"):
+            value = block.get(key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"data.heldout_block.{key}={short_repr(value)}; expected a time [s]")
+        if not block["stop"] > block["start"]:
+            raise ConfigError(f"data.heldout_block: stop={block['stop']!r} must be after start={block['start']!r}")
+        index = block.get("log", 0)
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(data["logs"]):
+            raise ConfigError(f"data.heldout_block.log={short_repr(index)}; expected an index 0..{len(data['logs']) - 1} "
+                              "into data.logs")
+    names = data["joint_names"]
+    if names is not None and (not names or not all(isinstance(x, str) for x in names)):
+        raise ConfigError(f"data.joint_names={short_repr(names)}; expected a list of joint names in the model's order")
+    reg = cfg["regularization"]
+    weight = reg["weight"]
+    if isinstance(weight, str) and weight != "cv":
+        raise ConfigError(f"regularization.weight={weight!r}; expected a number >= 0 or 'cv' (chosen by "
+                          "cross-validation on time blocks)")
+    if not isinstance(weight, str) and not weight >= 0:
+        raise ConfigError(f"regularization.weight={weight!r}; expected a number >= 0 or 'cv'")
+    if reg["rule"] not in ("min", "1se"):
+        raise ConfigError(f"regularization.rule={reg['rule']!r}; expected 'min' (lowest mean held-out MSE) or "
+                          "'1se' (the largest weight within one standard error of it)")
+    if reg["folds"] < 2:
+        raise ConfigError(f"regularization.folds={reg['folds']!r}; expected at least 2 contiguous time blocks")
+    grid = reg["grid"]
+    if grid is not None and (not grid or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0
+                                                  for x in grid)):
+        raise ConfigError(f"regularization.grid={short_repr(grid)}; expected a list of weights >= 0")
+    for k, entry in enumerate(cfg["compare"] or []):
+        if isinstance(entry, str):
+            continue
+        if not isinstance(entry, dict) or "robot" not in entry or set(entry) - {"name", "robot", "joint_model"}:
+            raise ConfigError(f"compare[{k}]={short_repr(entry)}; expected a model name/path or a mapping with "
+                              "'robot' (name or path) and optional 'name', 'joint_model' (a mapping or a YAML path)")

@@ -1,0 +1,145 @@
+"""``jaxarm-sysid`` on real-log configs (``data.logs``), with a synthetic truth the logs cannot show
+directly: several logs with uneven time, torque-sensor offsets and a sharp Coulomb friction that the
+initial model lacks; contiguous time-block cross-validation; a held-out log; comparison models;
+the run folder; one-line errors."""
+
+import json
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import yaml
+
+import jaxarm
+from jaxarm.sysid import evaluate, fit_to_limits, random_fourier, save_log
+from jaxarm.sysid.cli import main
+from jaxarm.sysid.data import SysIdData
+from jaxarm.sysid.joint_models import JointModel, from_dict, joint_torque
+
+# The truth: planar2 with these joint terms on top of its rigid body (its own friction zeroed).
+TRUE_OFFSET = np.array([0.30, -0.15])          # N m, torque-sensor offsets
+TRUE_FC = np.array([0.8, 0.4])                 # N m, Coulomb level
+TRUE_VC = np.array([0.02, 0.03])               # rad/s, smoothing velocity: much sharper than planar2's own
+TRUE_FV = np.array([0.25, 0.1])                # N m s/rad
+SPEC = JointModel(offset=True, viscous=True, coulomb="identified_smoothing", coulomb_velocity=0.05)
+NOISE = 0.01                                   # N m torque noise std
+
+
+def _truth():
+    """planar2 with thick links (its bundled rods are thin: on the boundary of the physical set) and no friction."""
+    robot = jaxarm.load_robot("planar2")
+    inertia = jnp.asarray([[0.01, 0.0, 0.0], [0.0, 0.0933, 0.0], [0.0, 0.0, 0.0933]])
+    return robot.replace(viscous=jnp.zeros(2), coulomb=jnp.zeros(2), inertia=jnp.stack([inertia, inertia]))
+
+
+def _log(robot, seed, duration, rng):
+    """A log at uneven times (steps 2-8 ms), exact q, qd from the trajectory, torque with the joint terms + noise."""
+    traj = fit_to_limits(robot, random_fourier(robot, 4, 4.0, seed=seed), margin=0.1)
+    steps = rng.uniform(0.002, 0.008, int(duration / 0.004) + 50)
+    t = np.cumsum(steps)
+    t = t[t < duration]
+    q, qd, qdd = (np.asarray(x) for x in evaluate(traj, jnp.asarray(t)))
+    tau = np.asarray(jax.vmap(jaxarm.inverse_dynamics, in_axes=(None, 0, 0, 0))(robot, q, qd, qdd))
+    params = {"offset": jnp.asarray(TRUE_OFFSET), "fv": jnp.asarray(TRUE_FV), "fc": jnp.asarray(TRUE_FC),
+              "vc": jnp.asarray(TRUE_VC)}
+    tau = tau + np.asarray(joint_torque(SPEC, params, jnp.asarray(qd))) + NOISE * rng.standard_normal(tau.shape)
+    return SysIdData(t=t, q=q, tau=tau, qd=qd)
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("logs")
+    rng = np.random.default_rng(0)
+    truth = _truth()
+    paths = [save_log(folder / f"run{k}.npz", _log(truth, seed, 8.0, rng)) for k, seed in enumerate((1, 2))]
+    heldout = save_log(folder / "heldout.npz", _log(truth, 7, 4.0, rng))
+    # The initial model: masses +25 %, the bundled friction (smooth, no offset).
+    initial = jaxarm.load_robot("planar2")
+    initial = initial.replace(mass=initial.mass * 1.25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        (folder / "initial.yaml").write_text(yaml.safe_dump(jaxarm.robot_to_dict(initial, source="test")))
+    return folder, paths, heldout
+
+
+def _config(folder, paths, heldout, **extra):
+    config = {
+        "initial_model": str(folder / "initial.yaml"), "output": str(folder / "run"), "estimator": "wls",
+        "data": {"logs": [str(p) for p in paths], "heldout_logs": [str(heldout)],
+                 "filter": {"decimate": 4}},
+        "joint_model": {"offset": True, "viscous": True, "coulomb": "identified_smoothing",
+                        "coulomb_velocity": 0.05},
+        "regularization": {"folds": 3, "grid": [0.0, 1e-3]},
+        "fit": {"steps": 100},
+        "compare": ["planar2"],
+    }
+    config.update(extra)
+    return config
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
+def test_real_log_pipeline_identifies_offsets_and_friction_the_initial_model_lacks(logs):
+    folder, paths, heldout = logs
+    path = folder / "config.yaml"
+    path.write_text(yaml.safe_dump(_config(folder, paths, heldout)))
+    assert main([str(path), "--no-progress"]) == 0
+    run = folder / "run"
+    for name in ("model.yaml", "joint_model.yaml", "report.md", "metrics.json", "convergence.png",
+                 "torque_prediction.png", "residuals.png", "residual_spectrum.png"):
+        assert (run / name).is_file(), name
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["cv_folds"] == 3 and len(m["samples"]["fold_samples"]) == 3
+    assert m["consistent"] and m["fit_convergence"]["converged"], m["fit_convergence"]
+    # Cross-validated (nested) and held-out torque errors at the noise floor, far below the initial model's.
+    assert max(m["cv_pooled_rmse"]["identified"]) < 3 * NOISE, m["cv_pooled_rmse"]
+    assert m["cv_reduction_vs_initial"]["identified"] > 0.9
+    held = m["heldout_torque_rmse"]
+    assert max(held["identified"]) < 3 * NOISE and min(held["initial"]) > 10 * NOISE, held
+    # The joint terms of the truth, recovered (independent truth: the constants above).
+    spec, params = from_dict(yaml.safe_load((run / "joint_model.yaml").read_text()))
+    assert spec == SPEC
+    np.testing.assert_allclose(np.asarray(params["offset"]), TRUE_OFFSET, atol=0.02)
+    np.testing.assert_allclose(np.asarray(params["fc"]), TRUE_FC, rtol=0.1)
+    np.testing.assert_allclose(np.asarray(params["fv"]), TRUE_FV, atol=0.05)
+    # model.yaml loads as a robot; its masses moved back toward the truth's.
+    identified = jaxarm.load_robot(run / "model.yaml")
+    truth = _truth()
+    assert np.all(np.abs(np.asarray(identified.mass) / np.asarray(truth.mass) - 1) < 0.05)
+    report = (run / "report.md").read_text()
+    assert "Cross-validated held-out torque RMSE" in report and "| planar2 |" in report
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"joint_model": {"coulom": "tanh"}}, r"joint_model: .*coulom"),
+    ({"joint_model": {"coulomb": "lugre"}}, r"joint_model: .*coulomb='lugre'"),
+    ({"regularization": {"weight": "auto"}}, r"regularization.weight='auto'; expected a number >= 0 or 'cv'"),
+    ({"regularization": {"folds": 1}}, r"regularization.folds=1; expected at least 2"),
+    ({"compare": [{"robot": "planar2", "colour": "red"}]}, r"compare\[0\]=.*expected a model name/path"),
+    ({"estimator": "iv"}, r"estimator='iv': with data.logs use 'wls' or 'ols'"),
+])
+def test_real_log_config_errors_are_one_line_with_exit_status_2(logs, capsys, change, message):
+    import re
+
+    folder, paths, heldout = logs
+    config = _config(folder, paths, heldout, output=str(folder / "bad-run"))
+    config.update(change)
+    path = folder / "bad.yaml"
+    path.write_text(yaml.safe_dump(config))
+    assert main([str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(message, err), err
+    assert not (folder / "bad-run").exists()
+
+
+def test_real_log_keys_need_data_logs():
+    from jaxarm.sysid.config import ConfigError, validate
+
+    with pytest.raises(ConfigError, match=r"joint_model: goes with data.logs"):
+        validate({"initial_model": "planar2", "data": {"path": "x.csv"}, "joint_model": {"offset": True}})
+    with pytest.raises(ConfigError, match=r"give data.logs .* or data.path .*, not both"):
+        validate({"initial_model": "planar2", "data": {"path": "x.csv", "logs": ["y.csv"]}})
+    with pytest.raises(ConfigError, match=r"data.heldout_block.log=3; expected an index 0..0"):
+        validate({"initial_model": "planar2", "data": {"logs": ["y.csv"], "heldout_block":
+                                                        {"log": 3, "start": 0.0, "stop": 1.0}}})
