@@ -6,7 +6,10 @@
   instruments from noise-free simulated states, which removes the errors-in-variables bias of
   least squares on filtered noisy positions.
 * ``consistent`` -- the physically consistent fit over log-Cholesky variables (Rucker & Wensing
-  2022), with a weak prior on the directions the data cannot see.
+  2022), with a weak prior on the directions the data cannot see; and its regularised form
+  with a joint model (``fit_consistent_regularized``: offsets, nonlinear friction, the log-det
+  divergence to the prior of Lee, Wensing & Park 2020, damped Newton).
+* ``crossval`` -- the weight of that regulariser chosen by cross-validation on time blocks.
 * ``shooting`` -- the simulation-error fit through ``jaxarm.sim`` (multiple shooting) for
   position-only logs, and the open-loop free simulation used in reports.
 * ``solvers`` -- the nonlinear least-squares loops (Levenberg-Marquardt, whitened L-BFGS,
@@ -18,13 +21,17 @@ from jaxarm.sysid.estimators.iv import IVFit, idim_iv, instrumental_variables, s
 from jaxarm.sysid.estimators.solvers import Convergence
 from jaxarm.sysid.estimators.consistent import (
     ConsistentFit,
+    RegularizedFit,
     fit_consistent,
+    fit_consistent_regularized,
+    log_det_divergence,
     link_to_log_cholesky,
     log_cholesky_to_link,
     log_cholesky_to_theta,
     theta_to_log_cholesky,
     unconstrained_start,
 )
+from jaxarm.sysid.estimators.crossval import CrossValidation, contiguous_blocks, cross_validate
 from jaxarm.sysid.estimators.shooting import (
     SimulationErrorFit,
     _shooting_problem,
@@ -44,6 +51,12 @@ __all__ = [
     "log_cholesky_to_theta",
     "theta_to_log_cholesky",
     "fit_consistent",
+    "RegularizedFit",
+    "fit_consistent_regularized",
+    "log_det_divergence",
+    "CrossValidation",
+    "cross_validate",
+    "contiguous_blocks",
     "SimulationErrorFit",
     "fit_simulation_error",
     "free_simulation",
