@@ -152,7 +152,9 @@ def _check_sb3_options(config: dict) -> None:
         return
     aliases = dict(getattr(cls, "policy_aliases", {}))
     policy = config["policy"]
-    if not isinstance(policy, str) or (aliases and policy not in aliases):
+    if isinstance(policy, type):  # a policy class, from Python (SB3 takes those too)
+        pass
+    elif not isinstance(policy, str) or (aliases and policy not in aliases):
         raise ConfigError(f"policy={short_repr(policy)}; expected one of {sorted(aliases)} for "
                           f"algo={config['algo']!r}{_closest(policy, aliases) if isinstance(policy, str) else ''}")
     params = {p for p in inspect.signature(cls.__init__).parameters if not p.startswith("_")} - {"self", "args", "kwargs"}

@@ -70,9 +70,9 @@ def _algo_kwargs(config: dict, env) -> dict:
     return kwargs
 
 
-def check_saved_model(path: Path) -> None:
-    """Raise ``CheckpointError`` unless ``path`` is an intact SB3 save. Nothing is unpickled: the
-    zip's CRCs, its ``data`` JSON and its ``policy.pth`` member are read.
+def check_saved_model(path: Path, algo: str = "PPO") -> None:
+    """Raise ``CheckpointError`` unless ``path`` is an intact SB3/SBX save of ``algo``. Nothing is
+    unpickled: the zip's CRCs, its ``data`` JSON and (SB3) its ``policy.pth`` member are read.
 
     This catches truncated and garbage files; it does not make a crafted file safe. An SB3 save
     holds cloudpickled objects, so loading one runs code (docs/errors.md, "Run folders are code").
@@ -93,7 +93,7 @@ def check_saved_model(path: Path) -> None:
                               "expected a zip written by jaxarm-train") from None
     if corrupt is not None:
         raise CheckpointError(f"{path}: member {corrupt!r} is corrupt (CRC mismatch); the file is damaged")
-    missing = sorted({"data", "policy.pth"} - names)
+    missing = sorted(({"data"} if algo.startswith("sbx.") else {"data", "policy.pth"}) - names)
     if missing:
         raise CheckpointError(f"{path}: missing member(s) {missing}; expected an SB3 save written by jaxarm-train")
     try:
@@ -110,7 +110,7 @@ def check_checkpoint(path: Path, config: dict) -> None:
 
     from jaxarm.errors import CheckpointError
 
-    check_saved_model(path)
+    check_saved_model(path, config["algo"])
     buffer = Path(path).with_name("replay_buffer.pkl")
     if buffer.exists():
         try:
@@ -128,7 +128,7 @@ def load_model(path: Path, config: dict, env=None):
         from jaxarm.envs.sb3 import JaxVecEnv
 
         env = JaxVecEnv(1, config["env_id"], **config["env_kwargs"])
-    check_saved_model(path)
+    check_saved_model(path, config["algo"])
     kwargs = {} if config["algo"].startswith("sbx.") else {"device": "cpu"}
     return algo_class(config["algo"]).load(str(path), env=env, **kwargs)
 
