@@ -544,3 +544,15 @@ def test_compute_reward_names_mismatched_shapes():
     with pytest.raises(ArgumentError, match=r"shape \(4, 2\)"):
         env.compute_reward(np.zeros((4, 2)), np.zeros((4, 2)), {})
     assert env.compute_reward(np.zeros((4, 3)), np.ones((4, 3)), {}).shape == (4,)
+
+
+def test_eval_of_a_damaged_model_is_one_line(tmp_path, capsys):
+    """Before: a garbage best_model.zip gave a traceback from SB3's loader."""
+    from jaxarm.train.cli import eval_main
+
+    _, run = _fake_run(tmp_path)
+    (run / "best_model.zip").write_bytes(b"not a zip")
+    assert eval_main([str(run), "--gif-episodes", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxarm-eval: error: ") and "best_model.zip: not a readable SB3 save" in err
+    assert err.count("\n") == 1
