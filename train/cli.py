@@ -90,9 +90,9 @@ def eval_main(argv: list[str] | None = None) -> int:
         config = load_yaml((run_dir / "config.yaml").read_text(), str(run_dir / "config.yaml"), CheckpointError)
         if not isinstance(config, dict):
             raise CheckpointError(f"{run_dir / 'config.yaml'}: expected the run's config (a mapping)")
-        from jaxarm.train.config import DEFAULTS, _merge, validate
+        from jaxarm.train.config import validate, with_defaults
 
-        config = validate(_merge(DEFAULTS, config))
+        config = validate(with_defaults(config))
         args.model = args.model or model_file(config, "best_model")
         if not (run_dir / args.model).is_file():
             print(f"jaxarm-eval: error: {run_dir} has no {args.model}", file=sys.stderr)

@@ -31,7 +31,7 @@ from typing import Any
 
 from jaxarm.errors import ConfigError, short_repr
 
-__all__ = ["DEFAULTS", "load_config", "apply_overrides", "ConfigError", "ALGOS"]
+__all__ = ["DEFAULTS", "load_config", "apply_overrides", "validate", "with_defaults", "ConfigError", "ALGOS", "ENV_IDS"]
 
 SB3_ALGOS = ("PPO", "SAC", "TD3")
 SBX_ALGOS = ("sbx.SAC", "sbx.TQC", "sbx.CrossQ", "sbx.PPO", "sbx.TD3")
@@ -69,6 +69,12 @@ def _merge(base: dict, extra: dict) -> dict:
         else:
             out[k] = v
     return out
+
+
+def with_defaults(config: dict) -> dict:
+    """``DEFAULTS`` with ``config`` merged over them (nested mappings merged key by key): a saved
+    run's config from before a key was added still validates."""
+    return _merge(DEFAULTS, config)
 
 
 def _float_or_yaml(text: str, item: str):

@@ -187,10 +187,10 @@ class RunFolder:
                 raise CheckpointError(f"{run_dir / 'config.yaml'}: unreadable ({type(err).__name__})") from None
             if not isinstance(saved, dict):
                 raise CheckpointError(f"{run_dir / 'config.yaml'}: expected the run's config (a mapping)")
-            from jaxarm.train.config import DEFAULTS, _merge
+            from jaxarm.train.config import with_defaults
 
             try:
-                saved = validate(_merge(DEFAULTS, saved))
+                saved = validate(with_defaults(saved))
             except ConfigError as err:
                 raise CheckpointError(f"{run_dir / 'config.yaml'}: the saved config is invalid: {err}") from None
             given = dict(config, run_dir=str(run_dir))
