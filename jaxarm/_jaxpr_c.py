@@ -57,7 +57,7 @@ _LOGICAL = {"and": ("&&", "&"), "or": ("||", "|"), "xor": ("!=", "^")}
 _IDENTITY = {"copy", "copy_p", "reduce_precision", "optimization_barrier", "stop_gradient"}
 _CALLS = {"jit": "jaxpr", "pjit": "jaxpr", "closed_call": "call_jaxpr", "core_call": "call_jaxpr",
           "custom_jvp_call": "call_jaxpr", "custom_vjp_call": "call_jaxpr", "custom_vjp_call_jaxpr": "fun_jaxpr",
-          "remat": "jaxpr", "checkpoint": "jaxpr", "custom_lin": None}
+          "remat": "jaxpr", "remat2": "jaxpr", "checkpoint": "jaxpr", "custom_lin": None}
 _REDUCTIONS = {"reduce_sum": ("+", "0"), "reduce_prod": ("*", "1"), "reduce_max": ("max", "-INFINITY"),
                "reduce_min": ("min", "INFINITY"), "reduce_and": ("&&", "1"), "reduce_or": ("||", "0")}
 _CUMULATIVE = {"cumsum": "+", "cumprod": "*", "cummax": "max", "cummin": "min"}
