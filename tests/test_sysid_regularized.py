@@ -25,7 +25,12 @@ from jaxarm.sysid import (
     robot_to_theta,
     stacked_regressor,
 )
-from jaxarm.sysid.estimators.consistent import _pseudo_from_phi, fit_consistent_regularized, log_det_divergence
+from jaxarm.sysid.estimators.consistent import (
+    _log_cholesky_log_det,
+    fit_consistent_regularized,
+    log_cholesky_to_link,
+    log_det_divergence,
+)
 from jaxarm.sysid.estimators.crossval import contiguous_blocks, cross_validate
 from jaxarm.sysid.parameters import pseudo_inertia
 
@@ -51,11 +56,9 @@ def test_log_det_divergence_matches_its_definition():
     assert float(log_det_divergence(jnp.asarray(J), jnp.asarray(J0))) == pytest.approx(expected, rel=1e-12)
     assert float(log_det_divergence(jnp.asarray(J0), jnp.asarray(J0))) == pytest.approx(0.0, abs=1e-12)
     assert expected > 0
-    # log det of the log-Cholesky factorisation, as the fit computes it, against numpy's.
+    # The closed-form log det the fit uses, against numpy's on the pseudo-inertia of the same link.
     phi = jnp.asarray(rng.normal(size=10) * 0.3)
-    from jaxarm.sysid.estimators.consistent import _log_cholesky_log_det
-
-    sign, logdet = np.linalg.slogdet(np.asarray(_pseudo_from_phi(phi)))
+    sign, logdet = np.linalg.slogdet(np.asarray(pseudo_inertia(log_cholesky_to_link(phi))))
     assert sign > 0 and float(_log_cholesky_log_det(phi)) == pytest.approx(logdet, rel=1e-12)
 
 
@@ -91,6 +94,26 @@ def _rmse(pred, y, dof):
     return np.sqrt(np.mean((pred - y).reshape(-1, dof) ** 2, axis=0))
 
 
+def _wls_and_prior_rmse(truth, W, y, W_h, y_h, prior):
+    n = truth.dof
+    bp = base_parameters(truth)
+    wls = least_squares(bp.base_regressor(W), y, n, weighted=True)
+    return _rmse(np.asarray(bp.base_regressor(W_h) @ wls.theta), y_h, n), _rmse(W_h @ prior, y_h, n)
+
+
+def test_regularised_fit_beats_wls_on_a_richer_trajectory(case):
+    """One fit at a mid-grid weight (the cross-validated choice is the extended test below)."""
+    truth, (W, y, qd, _), (W_h, _, qd_h, y_h), prior = case
+    n = truth.dof
+    fit = fit_consistent_regularized(W, y, qd, n, prior, regularization=1e-2)
+    assert fit.convergence.converged, fit.convergence.sentence()
+    assert is_physically_consistent(fit.theta, n).all()
+    rmse_wls, _ = _wls_and_prior_rmse(truth, W, y, W_h, y_h, prior)
+    rmse_reg = _rmse(fit.predict(W_h, qd_h), y_h, n)
+    assert np.sum(rmse_reg**2) * HELD_OUT_GAIN**2 < np.sum(rmse_wls**2), (rmse_reg, rmse_wls)
+
+
+@pytest.mark.extended
 def test_cross_validated_regularised_fit_beats_wls_on_a_richer_trajectory(case):
     truth, (W, y, qd, _), (W_h, _, qd_h, y_h), prior = case
     n = truth.dof
@@ -100,15 +123,13 @@ def test_cross_validated_regularised_fit_beats_wls_on_a_richer_trajectory(case):
     fit = fit_consistent_regularized(W, y, qd, n, prior, regularization=cv.chosen)
     assert fit.convergence.converged, fit.convergence.sentence()
     assert is_physically_consistent(fit.theta, n).all()
-    bp = base_parameters(truth)
-    wls = least_squares(bp.base_regressor(W), y, n, weighted=True)
-    rmse_wls = _rmse(np.asarray(bp.base_regressor(W_h) @ wls.theta), y_h, n)
+    rmse_wls, rmse_prior = _wls_and_prior_rmse(truth, W, y, W_h, y_h, prior)
     rmse_reg = _rmse(fit.predict(W_h, qd_h), y_h, n)
-    rmse_prior = _rmse(W_h @ prior, y_h, n)
     print("held-out RMSE: WLS", rmse_wls, "regularised", rmse_reg, "prior", rmse_prior, "chosen", cv.chosen)
     assert np.sum(rmse_reg**2) * HELD_OUT_GAIN**2 < np.sum(rmse_wls**2)
 
 
+@pytest.mark.extended
 def test_cross_validation_picks_the_smallest_weight_on_rich_noise_free_data(case):
     truth, _, _, prior = case
     n = truth.dof
@@ -118,6 +139,7 @@ def test_cross_validation_picks_the_smallest_weight_on_rich_noise_free_data(case
     assert cv.chosen == GRID[0], cv.mean
 
 
+@pytest.mark.extended
 def test_one_standard_error_rule_is_at_least_as_regularised(case):
     truth, (W, y, qd, _), _, prior = case
     n = truth.dof
@@ -125,7 +147,17 @@ def test_one_standard_error_rule_is_at_least_as_regularised(case):
     cv = cross_validate(blocks, n, prior, GRID[1:4], rule="1se")
     best = int(np.argmin(cv.mean))
     assert cv.chosen_index >= best and cv.mean[cv.chosen_index] <= cv.mean[best] + cv.se[best]
+
+
+def test_cross_validation_errors_name_the_argument(case):
+    truth, (W, y, qd, _), _, prior = case
+    n = truth.dof
+    blocks = contiguous_blocks(W, y, qd, n, FOLDS)
     with pytest.raises(ValueError, match="rule='mean'"):
         cross_validate(blocks, n, prior, GRID, rule="mean")
     with pytest.raises(ValueError, match="folds=1"):
         cross_validate(blocks, n, prior, GRID, folds=1)
+    with pytest.raises(ValueError, match="grid="):
+        cross_validate(blocks, n, prior, [-1.0])
+    with pytest.raises(ValueError, match="count=1"):
+        contiguous_blocks(W, y, qd, n, 1)
