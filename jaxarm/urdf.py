@@ -676,9 +676,9 @@ def main(argv: list[str] | None = None) -> int:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", LockedJointWarning)
             spec = urdf_to_dict(path, base_link=args.base_link, tip_link=args.tip_link, strict=not args.no_strict)
-    except (RobotSpecError, FileNotFoundError) as err:
-        print(f"python -m jaxarm.urdf: error: {err}", file=sys.stderr)
-        return 1
+    except (RobotSpecError, FileNotFoundError, ModuleNotFoundError) as err:
+        print(f"python -m jaxarm.urdf: error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
     if args.name:
         spec["name"] = args.name
     if args.note:

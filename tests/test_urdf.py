@@ -423,7 +423,7 @@ def test_cli_writes_yaml_that_loads_to_the_same_robot(tmp_path):
     import yaml
 
     assert yaml.safe_load(text)["source"] == "URDF test_arm.urdf: base_link base, tip_link l2"
-    assert jurdf.main([str(path), "--tip-link", "nowhere", "-o", str(out)]) == 1  # error, file kept
+    assert jurdf.main([str(path), "--tip-link", "nowhere", "-o", str(out)]) == 2  # error, file kept
     from_yaml = jaxarm.load_robot(out, check_mass_matrix=False)
     direct = load_urdf(path, tip_link="l2", check_mass_matrix=False)
     assert from_yaml.name == "two_link"
