@@ -46,7 +46,8 @@ class CheckpointError(JaxarmError):
 
 
 class LogFormatError(JaxarmError):
-    """A data log (CSV/NPZ) is missing data or holds invalid values."""
+    """A joint log (CSV, NPZ, text, ROS 2 bag) is missing data, holds invalid values, or cannot be read
+    as its format (raised by ``jaxarm.sysid.readers.read_log`` and the sysid functions)."""
 
 
 class UntrustedCacheError(JaxarmError):

@@ -179,10 +179,13 @@ def test_cli_log_with_rates_is_decimated_and_keeps_the_initial_model_as_prior(tm
 def test_cli_log_errors_are_one_line_with_exit_status_2(tmp_path, capsys):
     path, _ = _planar2_log(tmp_path)
     text = path.read_text().splitlines()
+    (tmp_path / "repeated.csv").write_text("\n".join(text[:10] + [text[9]] + text[10:]) + "\n")  # a row twice
     (tmp_path / "uneven.csv").write_text("\n".join(text[:10] + text[11:]) + "\n")  # one sample dropped
     base = {"initial_model": "planar2", "output": str(tmp_path / "run")}
     cases = [
-        ({"data": {"path": str(tmp_path / "uneven.csv")}}, "time is not uniformly spaced"),
+        ({"data": {"path": str(tmp_path / "repeated.csv")}}, "time must strictly increase"),
+        ({"data": {"path": str(tmp_path / "uneven.csv")}, "estimator": "simulation_error",
+          "fit": {"free": [["mass", 0]]}}, "steps the simulator at one fixed dt, but time is not uniformly spaced"),
         ({"data": {"path": str(tmp_path / "none.csv")}}, "no such log file"),
         ({"data": {"path": str(path), "filter": {"window": 21}}},
          "data.filter: ['window'] set, but the log carries qd and qdd"),

@@ -1,7 +1,9 @@
 """System identification of DH arms: regressor, base parameters, excitation, logs, estimators.
 
-Data flow: excitation trajectory -> data (synthetic or a CSV/NPZ log) -> regressor ->
-base parameters -> least squares / IV / consistent fit / simulation-error fit -> report.
+Data flow: excitation trajectory -> data (synthetic, or logs read by ``readers.read_log``: CSV, NPZ,
+text, ROS 2 bag / MCAP) -> regressor (+ ``joint_models``) -> base parameters -> least squares / IV /
+consistent fit (regularised, cross-validated for real logs: ``log_identification``) /
+simulation-error fit -> report.
 See ``docs/sysid.md`` and the ``jaxarm-sysid`` command (``jaxarm.sysid.cli``).
 Needs the ``sysid`` extra (``pip install "jaxarm[sysid]"``), checked here once.
 """
@@ -41,6 +43,9 @@ from jaxarm.sysid.excitation import (
     random_fourier,
 )
 from jaxarm.sysid.data import (
+    DERIVATIVES_FROM,
+    RESAMPLE_METHODS,
+    STEP_RTOL,
     add_measurement_noise,
     closed_loop_log,
     LogFormatError,
@@ -48,10 +53,18 @@ from jaxarm.sysid.data import (
     estimate_derivatives,
     generate_data,
     load_log,
+    local_polynomial,
+    prepare_logs,
+    resample,
     save_log,
+    split_at_gaps,
+    split_blocks,
+    time_slice,
     tracking_gains,
+    uneven_steps,
     with_derivatives,
 )
+from jaxarm.sysid.readers import read_log, read_logs
 from jaxarm.sysid.estimators import (
     ConsistentFit,
     Convergence,
@@ -78,7 +91,9 @@ __all__ = [
     "FourierTrajectory", "evaluate", "random_fourier", "position_range", "limit_ratios",
     "fit_to_limits", "optimize_excitation",
     "SysIdData", "LogFormatError", "generate_data", "add_measurement_noise", "tracking_gains", "load_log", "save_log",
-    "estimate_derivatives", "with_derivatives",
+    "estimate_derivatives", "with_derivatives", "read_log", "read_logs", "local_polynomial", "prepare_logs",
+    "resample", "split_blocks", "split_at_gaps", "time_slice", "uneven_steps", "STEP_RTOL", "RESAMPLE_METHODS",
+    "DERIVATIVES_FROM",
     "LeastSquaresResult", "least_squares", "instrumental_variables", "IVFit", "idim_iv", "closed_loop_log",
     "Convergence", "ConsistentFit", "fit_consistent",
     "log_cholesky_to_theta", "theta_to_log_cholesky", "SimulationErrorFit",

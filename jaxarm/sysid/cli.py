@@ -180,6 +180,13 @@ def _data(cfg, true, progress) -> _Data:
     if cfg["_log"]:
         train = sd.load_log(dcfg["path"], dof=true.dof)
         heldout = sd.load_log(dcfg["heldout_path"], dof=true.dof) if dcfg["heldout_path"] else train
+        if cfg["estimator"] == "simulation_error":  # the simulator steps at one fixed dt
+            for key, log in (("data.path", train), ("data.heldout_path", heldout)):
+                irregular = sd.uneven_steps(log.t)
+                if irregular is not None:
+                    raise ConfigError(f"{key}: the simulation-error fit steps the simulator at one fixed dt, but "
+                                      f"{irregular.replace('; resample the log to a fixed rate', '')}; resample it "
+                                      "first (jaxarm.sysid.data.resample)")
         return _Data(train=train, heldout=heldout, sim=sim)
     exc, seed = cfg["excitation"], cfg["seed"]
     try:
@@ -204,34 +211,24 @@ def _data(cfg, true, progress) -> _Data:
 
 
 def _prepare(data, cfg):
-    """(prepared log, indices of the logged samples it keeps).
-
-    Without logged qd/qdd: Savitzky-Golay derivatives (``data.filter``), the filter's one-sided
-    ends trimmed, then every ``decimate``-th sample. With logged qd/qdd: no filter, every
-    ``decimate``-th sample."""
-    from jaxarm.sysid.data import SysIdData, with_derivatives
+    """(prepared log, indices of the logged samples it keeps): ``jaxarm.sysid.data.prepare_logs``
+    with ``data.filter`` (the derivative filter unless qd and qdd are logged, its one-sided ends
+    trimmed, then every ``decimate``-th sample)."""
+    from jaxarm.sysid.data import prepare_logs
 
     f = cfg["data"]["filter"]
-    k = int(f["decimate"])
-    if data.qd is None:
-        try:
-            data = with_derivatives(data, int(f["window"]), int(f["polyorder"]), filter_torque=bool(f["filter_torque"]))
-        except ValueError as err:
-            raise ConfigError(f"data.filter: {err}") from None
-        half = int(f["window"]) // 2
-        kept = np.arange(half, half + len(data))[::k]
-    else:
-        kept = np.arange(len(data))[::k]
-    data = SysIdData(t=data.t[::k], q=data.q[::k], tau=data.tau[::k], qd=data.qd[::k], qdd=data.qdd[::k])
-    if len(data) < 2:
-        raise ConfigError(f"data.filter.decimate={k}: leaves {len(data)} sample(s) to fit")
-    return data, kept
+    try:
+        (prepared,) = prepare_logs([data], window=int(f["window"]), polyorder=int(f["polyorder"]),
+                                   decimate=int(f["decimate"]), filter_torque=bool(f["filter_torque"]))
+    except ValueError as err:
+        raise ConfigError(f"data.filter: {err}") from None
+    return prepared, np.searchsorted(data.t, prepared.t)
 
 
 def _check_filter_use(cfg, log):
     """A log that carries qd/qdd runs no derivative filter: filter settings given for it would do nothing."""
     given = set(cfg.get("_filter_given", ())) & {"window", "polyorder", "filter_torque"}
-    if log.qd is not None and given:
+    if log.qd is not None and log.qdd is not None and given:
         raise ConfigError(f"data.filter: {sorted(given)} set, but the log carries qd and qdd, so no derivative "
                           "filter runs; remove them (data.filter.decimate still applies)")
 

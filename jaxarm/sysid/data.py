@@ -51,6 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxarm.dynamics import inverse_dynamics, mass_matrix
+from jaxarm.errors import LogFormatError  # one class for every log error (a ValueError)
 from jaxarm.robot import Robot
 from jaxarm.sysid.excitation import FourierTrajectory, _batched_inverse_dynamics, evaluate
 
@@ -75,10 +76,6 @@ __all__ = [
     "split_at_gaps",
     "time_slice",
 ]
-
-
-class LogFormatError(ValueError):
-    """A joint log is missing data, holds invalid values, or cannot be read as its format."""
 
 
 @dataclasses.dataclass(frozen=True)
