@@ -259,11 +259,11 @@ def _euler_lagrange_scalars(robot, qs, vs, gravity: bool = True):
     return D, tuple(_add(d_dot_qd[k], _neg(dL_dq[k])) for k in range(n))
 
 
-def _lagrangian_rows(model, qs, vs):
-    """L = T - V of one arm in rows, with the link velocities from ``jax.jvp`` of the kinematics
-    along ``qd`` (velocity propagation, O(n)): ``T = sum_k 1/2 m_k |c_k'|^2 + 1/2 w_k^T I_k w_k
-    + 1/2 sum_j armature_j qd_j^2`` with ``w_k = vee(R_k^T R_k')`` in link frame k (the energy of
-    ``jaxarm.dynamics.kinetic_energy``, written for rows)."""
+def _kinetic_terms(model, qs, vs):
+    """The terms of T (list) and the link COMs of one arm in rows: link velocities from ``jax.jvp``
+    of the kinematics along ``qd`` (velocity propagation, O(n)), ``T = sum_k 1/2 m_k |c_k'|^2 +
+    1/2 w_k^T I_k w_k + 1/2 sum_j armature_j qd_j^2`` with ``w_k = vee(R_k^T R_k')`` in link frame k
+    (the energy of ``jaxarm.dynamics.kinetic_energy``, written for rows)."""
     n = model.dof
     chain = _Split(lambda qs_: _chain(model, qs_, 0, *IDENTITY_ROWS)[:2])
     primal, tangent = jax.jvp(chain, (qs,), (vs,))
@@ -277,6 +277,19 @@ def _lagrangian_rows(model, qs, vs):
         terms.append(_mul(0.5, _mul(model.mass[k], _dot(coms_dot[k], coms_dot[k]))))
         terms.append(_mul(0.5, _dot(w, _matvec(_inertia(model, k, qs), w))))
         terms.append(_mul(0.5, _mul(model.armature[k], _mul(vs[k], vs[k]))))
+    return terms, coms
+
+
+def kinetic_energy_rows(model, qs, vs):
+    """T(q, qd) of one arm in rows (``_kinetic_terms``); ``2 T(q, y) = y^T D(q) y``."""
+    total = _sum(_kinetic_terms(model, qs, vs)[0])
+    return total if not _is_number(total) else jnp.asarray(total, qs[0].dtype)
+
+
+def _lagrangian_rows(model, qs, vs):
+    """L = T - V of one arm in rows (``_kinetic_terms``)."""
+    n = model.dof
+    terms, coms = _kinetic_terms(model, qs, vs)
     g = tuple(model.gravity[i] for i in range(3))
     terms += [_mul(model.mass[k], _dot(g, coms[k])) for k in range(n)]  # -V
     total = _sum(terms)
@@ -298,6 +311,9 @@ def _second_moment(model, k: int, qs):
     """``Sigma_k = int r r^T dm = 1/2 tr(I_k) 1 - I_k`` (link frame k, about the COM) as a 9-tuple, so
     that the link's rotational kinetic energy is ``1/2 <R_k' Sigma_k, R_k'>_F``."""
     inertia = _inertia(model, k, qs)
+    # the symmetric part (I is symmetric; so its derivative, as the energy's, is symmetric too)
+    inertia = tuple(inertia[i] if i in (0, 4, 8) else _mul(0.5, _add(inertia[i], inertia[3 * (i % 3) + i // 3]))
+                    for i in range(9))
     half_trace = _mul(0.5, _sum([inertia[0], inertia[4], inertia[8]]))
     return tuple(_add(half_trace, _neg(inertia[i])) if i in (0, 4, 8) else _neg(inertia[i]) for i in range(9))
 
@@ -340,6 +356,36 @@ def _bias_in_maximal_coordinates(model, qs, vs, columns):
             terms.append(_dot(d_rot[k - j], rdd_sigma))
         bias.append(_sum(terms))
     return tuple(bias)
+
+
+def inverse_dynamics_rows(model, qs, vs, accs):
+    """``D(q) qdd + C(q, qd) qd + g(q)`` of one arm in rows, in the links' maximal coordinates.
+
+    The Euler-Lagrange equations of ``_bias_in_maximal_coordinates`` with ``qdd`` kept:
+    ``tau = J^T f + armature * qdd`` with ``f_k = (m_k (c_k'' - g), R_k'' Sigma_k)`` and ``x'' = J qdd +
+    (dJ qd) qd`` (one forward-over-forward pass along ``qd``, one forward pass along ``qdd``), and
+    ``J^T f`` one reverse pass of the kinematics (the principle of virtual work): O(n), no Jacobian
+    columns, no D. It is the cheap half of the derivative of the forward dynamics
+    (``jaxarm.sim``'s JVP rule: ``d qdd = D^-1 (d rhs - d tau|qdd)``). Not for a telescoping link.
+    """
+    n = model.dof
+    chain = _Split(lambda qs_: _chain(model, qs_, 0, *IDENTITY_ROWS)[:2])
+    along_qd = lambda qs_: jax.jvp(chain, (qs_,), (vs,))[1]
+    _, second = jax.jvp(along_qd, (qs,), (vs,))
+    primal, pullback = jax.vjp(chain, qs)
+    _, along_qdd = jax.jvp(chain, (qs,), (tuple(accs),))
+    rotations_dd, coms_dd = chain.rebuild([a + b for a, b in zip(second, along_qdd)], constant_value=0.0)
+    g = tuple(model.gravity[i] for i in range(3))
+    forces, moments = [], []
+    for k in range(n):
+        sigma, rdd = _second_moment(model, k, qs), rotations_dd[k]
+        moments.append(tuple(_sum([_mul(rdd[3 * r + m], sigma[3 * m + c]) for m in range(3)])
+                             for r in range(3) for c in range(3)))
+        forces.append(tuple(_mul(model.mass[k], _add(coms_dd[k][i], _neg(g[i]))) for i in range(3)))
+    cotangent = [jnp.zeros_like(p) if _is_number(c) else c
+                 for c, p in zip(chain.traced_only((moments, forces)), primal)]
+    (virtual_work,) = pullback(cotangent)
+    return tuple(_add(virtual_work[j], _mul(model.armature[j], accs[j])) for j in range(n))
 
 
 def _dynamics_maximal(model, qs, vs):

@@ -16,13 +16,14 @@ Also here: the stability of the joint-limit spring-damper under each integrator
 
 from __future__ import annotations
 
+import reprlib
 import warnings
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["INTEGRATORS", "STEPPERS", "semi_implicit_euler", "rk4", "StiffLimitWarning",
+__all__ = ["INTEGRATORS", "STEPPERS", "semi_implicit_euler", "rk4", "StiffLimitWarning", "check_dt",
            "limit_step_amplification", "warn_if_limits_unstable"]
 
 INTEGRATORS = ("semi_implicit_euler", "rk4")
@@ -70,6 +71,24 @@ def integrate(integrator: str, accel, q, qd, h, substeps: int):
         return stepper(accel, q, qd, h)
     (q, qd), _ = jax.lax.scan(lambda c, _: (stepper(accel, *c, h), None), (q, qd), None, length=substeps)
     return q, qd
+
+
+def check_dt(caller: str, dt) -> None:
+    """Raise ``ValueError`` naming ``dt`` unless a concrete ``dt`` is a finite step length > 0 [s].
+
+    A traced ``dt`` (inside the caller's jit) is not checked: a bad one gives non-finite states, which
+    the divergence flag marks. Checked on the host because a zero, negative or NaN step runs without
+    error and silently integrates nothing, backwards, or NaN.
+    """
+    if isinstance(dt, jax.core.Tracer):
+        return
+    try:
+        value = np.asarray(dt)
+    except (TypeError, ValueError):
+        value = np.asarray(None)
+    if (not (np.issubdtype(value.dtype, np.integer) or np.issubdtype(value.dtype, np.floating))
+            or value.size == 0 or not (np.all(np.isfinite(value)) and np.all(value > 0))):
+        raise ValueError(f"{caller}: dt={reprlib.repr(dt)}; expected a finite step length > 0 [s]")
 
 
 def check_options(caller: str, integrator, substeps) -> None:

@@ -45,7 +45,7 @@ import jax.scipy.linalg as jsl
 from jaxarm import _fast, physics
 from jaxarm._shapes import check_joint_vectors
 from jaxarm.dynamics import bias_force, gravity_vector, mass_matrix, require_nonsingular
-from jaxarm.integrators import (INTEGRATORS, STEPPERS, StiffLimitWarning, check_options, integrate,
+from jaxarm.integrators import (INTEGRATORS, STEPPERS, StiffLimitWarning, check_dt, check_options, integrate,
                                 limit_step_amplification, warn_if_limits_unstable)
 from jaxarm.robot import Robot
 from jaxarm.structure import RobotStructure
@@ -151,40 +151,77 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
 
 
 # ---- the row form: one arm as n-tuples of 0-d arrays (vmapped, each a (B,) row) ------------------
-# Values from the fast row path; derivatives (forward and, by transposition, reverse) from the
-# reference path. Both are the same function, so the derivative is exact (tested against finite
-# differences); reverse-mode AD *through* the row program yields programs that XLA:CPU needs
-# minutes to compile (docs/simulator.md). Under AD the rule's primal is the reference value its JVP
-# computes anyway (equal to the row value to round-off): tracing the row program a second time
-# there made gradient programs ~30 % larger (bench/program_size.py, 2026-12-17).
-# The reference JVP reads every entry from the robot, structural ones included: derivatives with
-# respect to a folded entry (a zero COM component) are those of the physics, not zero.
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 7))
-def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation):
+# Values and derivatives both from the fast row path. The derivative is the implicit-function rule of
+# ``D(q) qdd + b(q, qd) = rhs(q, qd, tau, m(q))``:
+#     d qdd = D^-1 (d rhs - d tau_id|qdd),   tau_id(q, qd, qdd) = D qdd + b  (``_fast.inverse_dynamics_rows``)
+# with D's Cholesky factor reused, ``d tau_id`` one forward pass over the O(n) maximal-coordinates inverse
+# dynamics, and the joint-limit contact's effective inertia ``m_j = 1 / (D^-1)_jj`` differentiated as
+# ``d m_j = m_j^2 y_j^T dD y_j`` (``y_j = D^-1 e_j``; ``y^T dD y`` the derivative of ``2 T(q, y)``, vmapped
+# over the limited joints). No derivative of D's columns, of the Cholesky factor or of the bias: the
+# step's JVP (and, transposed, its VJP) costs a small multiple of the step and compiles as one. A
+# robot with a telescoping link (no constant metric) is differentiated straight through the rows.
+# Entries the structure folds are constants of the program: their derivatives are zero (build the
+# Simulator with ``exclude=`` or ``specialise=False`` to differentiate them).
+def _accel_rows_value(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation,
+                      with_factor=False):
     model = structure.view(robot)
     D, bias = _fast.dynamics_rows(model, qs, vs, formulation)
     L = _fast.cholesky_factor(D)
     # (D^-1)_jj only for joints that can touch a limit (a folded structure passes +-inf as numbers)
-    limited = [j for j in range(model.dof) if physics.may_touch_limit(model.q_lower[j], model.q_upper[j])]
+    limited = _limited_joints(model)
     inverse_diagonal = _fast.inverse_diagonal(L, limited)
+    inertia = {j: 1.0 / inverse_diagonal[j] for j in limited}
+    rhs = _rhs_rows(model, qs, vs, taus, inertia, limit_frequency, limit_damping_ratio)
+    qdd = _fast.cholesky_solve_factored(L, tuple(r - b for r, b in zip(rhs, bias)))
+    return (qdd, L, inertia) if with_factor else qdd
+
+
+def _limited_joints(model):
+    return [j for j in range(model.dof) if physics.may_touch_limit(model.q_lower[j], model.q_upper[j])]
+
+
+def _rhs_rows(model, qs, vs, taus, effective_inertia, limit_frequency, limit_damping_ratio):
+    """Saturated effort + joint-limit contact - friction, per joint (``effective_inertia``: joint -> m_j)."""
     rhs = []
     for j in range(model.dof):
         q, v = qs[j], vs[j]
         tau = physics.saturate(taus[j], model.effort_limit[j])
-        effective_inertia = 1.0 / inverse_diagonal[j] if j in inverse_diagonal else None
-        contact = physics.limit_torque(q, v, model.q_lower[j], model.q_upper[j], effective_inertia, limit_frequency,
-                                       limit_damping_ratio)
+        contact = physics.limit_torque(q, v, model.q_lower[j], model.q_upper[j], effective_inertia.get(j),
+                                       limit_frequency, limit_damping_ratio)
         friction = physics.friction(v, model.viscous[j], model.coulomb[j], model.coulomb_velocity)
-        rhs.append(tau + contact - bias[j] - friction)
-    return _fast.cholesky_solve_factored(L, tuple(rhs))
+        rhs.append(tau + contact - friction)
+    return rhs
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 7))
+def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation):
+    return _accel_rows_value(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation)
 
 
 @_accel_rows.defjvp
 def _accel_rows_jvp(structure, formulation, primals, tangents):
     robot, qs, vs, taus, w, zeta = primals
-    stacked = lambda r, q, v, u, w_, z_: _reference_acceleration(r, jnp.stack(q), jnp.stack(v), jnp.stack(u), w_, z_)
-    primal, tangent = jax.jvp(stacked, primals, tangents)
-    return tuple(primal[j] for j in range(robot.dof)), tuple(tangent[j] for j in range(robot.dof))
+    d_robot, d_qs, d_vs, d_taus, d_w, d_zeta = tangents
+    if any(structure.telescoping or ()):
+        value = lambda *args: _accel_rows_value(structure, *args, formulation)
+        return jax.jvp(value, primals, tangents)
+    qdd, L, inertia = _accel_rows_value(structure, robot, qs, vs, taus, w, zeta, formulation, with_factor=True)
+    n, dtype = len(qs), qs[0].dtype
+    d_inertia = {}
+    if inertia:
+        limited = sorted(inertia)
+        # y_j = D^-1 e_j, one column per limited joint, vmapped: one copy of the kinetic energy in the program
+        columns = [_fast.cholesky_solve_factored(L, tuple(jnp.asarray(float(i == j), dtype) for i in range(n)))
+                   for j in limited]
+        ys = tuple(jnp.stack([jnp.asarray(c[i], dtype) for c in columns]) for i in range(n))
+        two_t = lambda r, q, y: 2.0 * _fast.kinetic_energy_rows(structure.view(r), q, y)
+        y_dD_y = jax.vmap(lambda y: jax.jvp(lambda r, q: two_t(r, q, y), (robot, qs), (d_robot, d_qs))[1])(ys)
+        d_inertia = {j: inertia[j] ** 2 * y_dD_y[i] for i, j in enumerate(limited)}
+    rhs = lambda r, q, v, u, m, w_, z_: _rhs_rows(structure.view(r), q, v, u, m, w_, z_)
+    _, d_rhs = jax.jvp(rhs, (robot, qs, vs, taus, inertia, w, zeta), (d_robot, d_qs, d_vs, d_taus, d_inertia, d_w, d_zeta))
+    tau_id = lambda r, q, v: _fast.inverse_dynamics_rows(structure.view(r), q, v, qdd)
+    _, d_tau_id = jax.jvp(tau_id, (robot, qs, vs), (d_robot, d_qs, d_vs))
+    return qdd, _fast.cholesky_solve_factored(L, tuple(a - b for a, b in zip(d_rhs, d_tau_id)))
 
 
 def accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation=None):
@@ -242,6 +279,10 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
         The next state; ``diverged`` is set (and the last finite state kept) if it became non-finite.
     """
     check_options("step", integrator, substeps)
+    check_dt("step", dt)
+    tau = _float_input("step", "tau", tau, robot)
+    state = dataclasses.replace(state, q=_float_input("step", "state.q", state.q, robot),
+                                qd=_float_input("step", "state.qd", state.qd, robot))
     check_joint_vectors("step", robot, **{"state.q": state.q, "state.qd": state.qd, "tau": tau})
     _check_dynamics("step", dynamics, structure)
     warn_if_limits_unstable("step", robot, integrator, dt, substeps, limit_frequency, limit_damping_ratio)
@@ -264,6 +305,19 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
     return SimState(q=q, qd=qd, t=state.t + dt, diverged=diverged)
 
 
+def _float_input(caller, name, x, robot):
+    """``x`` as an array of the robot's float dtype where it is a list, a Python number or an integer/bool
+    array; a float array is kept as is (float32 and float64 mix as JAX promotes them). Raises
+    ``ValueError`` naming ``name`` for float16/bfloat16 (too coarse for the dynamics: its 3 decimal
+    digits are lost in one step's ``D^-1``)."""
+    dtype = getattr(x, "dtype", None)
+    if dtype is not None and jnp.issubdtype(dtype, jnp.floating):
+        if jnp.dtype(dtype).itemsize < 4:
+            raise ValueError(f"{caller}: {name} has dtype {jnp.dtype(dtype).name}; expected float32 or float64")
+        return x
+    return jnp.asarray(x, dtype=robot.mass.dtype)
+
+
 def flag_mismatch(ok, q, qd, diverged):
     """Where ``ok`` is False (a traced robot that does not fit the structure): NaN state, diverged."""
     nan = jnp.asarray(jnp.nan, q.dtype)
@@ -281,6 +335,8 @@ def rollout(robot: Robot, state: SimState, taus: jax.Array, dt: float, **step_op
         (final_state, trajectory) where ``trajectory`` is a ``SimState`` with a leading
         (T,) axis holding the state *after* each step.
     """
+    check_dt("rollout", dt)
+    taus = _float_input("rollout", "taus", taus, robot)
     if jnp.ndim(taus) != 2 or jnp.shape(taus)[1] != robot.dof:
         raise ValueError(f"rollout: taus has shape {jnp.shape(taus)}; expected (T, {robot.dof}), one row of "
                          f"efforts per step for robot {robot.name!r} (use jax.vmap or batched_rollout for a batch)")
@@ -322,6 +378,7 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
     """
     from jaxarm.simulator import Simulator
 
+    check_dt("batched_rollout", dt)
     if dynamics not in DYNAMICS:
         raise ValueError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
     warn_if_limits_unstable("batched_rollout", robot, integrator, dt, substeps, limit_frequency,

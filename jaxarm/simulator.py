@@ -40,7 +40,7 @@ import numpy as np
 
 from jaxarm import _packing, sim
 from jaxarm.dynamics import require_nonsingular
-from jaxarm.integrators import check_options, warn_if_limits_unstable
+from jaxarm.integrators import check_dt, check_options, warn_if_limits_unstable
 from jaxarm.robot import Robot
 from jaxarm.sim import (DEFAULT_LIMIT_DAMPING_RATIO, DEFAULT_LIMIT_FREQUENCY, DYNAMICS, FAST_MATH, SimState,
                         step_rows)
@@ -70,6 +70,8 @@ class Simulator:
                  exclude=(), dynamics: str = "fast", _caller: str = "Simulator", _robot_axis=None,
                  _formulation: str | None = None):
         check_options(_caller, integrator, substeps)
+        if dt is not None:
+            check_dt(_caller, dt)
         if dynamics not in DYNAMICS:
             raise ValueError(f"{_caller}: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
         if not isinstance(robot, Robot):
@@ -140,6 +142,7 @@ class Simulator:
         """
         if robot_axis not in (None, 0):
             raise ValueError(f"{_caller}: robot_axis={robot_axis!r}; expected None or 0")
+        taus = sim._float_input(_caller, "taus", taus, robot)
         dt = self._checked_call(states, taus, dt, _one_step, _caller)
         self.check(robot, robot_axis, _caller)
         # A concrete robot was just checked on the host (once per robot object); only a traced one (inside
@@ -167,9 +170,12 @@ class Simulator:
             raise ValueError(f"{caller}: tau has shape {taus.shape}; expected ({batch}, {n})")
         if not one_step and (taus.ndim != 3 or taus.shape[1:] != (batch, n)):
             raise ValueError(f"{caller}: taus has shape {taus.shape}; expected (T, {batch}, {n})")
-        dt = self.dt if dt is None else dt
         if dt is None:
-            raise ValueError(f"{caller}: dt is None; pass dt= here or to the Simulator")
+            dt = self.dt
+            if dt is None:
+                raise ValueError(f"{caller}: dt is None; pass dt= here or to the Simulator")
+        else:  # the Simulator's own dt was checked when it was built
+            check_dt(caller, dt)
         return dt
 
     def _static(self, **options) -> dict:
@@ -321,6 +327,13 @@ def _step_state_buffer(robot_buffer, state_buffer, tau, *, n, treedef, shapes, s
     return jnp.concatenate([final.q, final.qd, final.t[:, None], final.diverged[:, None].astype(final.q.dtype)],
                            axis=1)
 
+# A gradient through a rollout recomputes each step from its carry (``jax.checkpoint`` of the step)
+# rather than storing the step's intermediates for all T steps: the reverse pass then reads O(n) values
+# per arm and step from memory instead of thousands. Read when a program is traced (bench/gradients.py
+# times both).
+CHECKPOINT_STEPS = True
+
+
 def _rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, structure, integrator, substeps,
              robot_axis, keep_trajectory, check, dynamics, one_step=False, formulation=None):
     if one_step:  # Simulator.step: taus is one (B, n) slab; the leading axis is added inside the jit
@@ -334,6 +347,9 @@ def _rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, s
         lambda r, q, v, t, d, u: step_rows(structure, r, q, v, t, d, u, dt, limit_frequency, limit_damping_ratio,
                                            integrator, substeps, formulation),
         in_axes=(robot_axis, 0, 0, 0, 0, 0))
+
+    if CHECKPOINT_STEPS:  # under reverse mode each step is recomputed from its carry (no per-step residuals)
+        step_all = jax.checkpoint(step_all, prevent_cse=False)
 
     # The scan carries one (B,) array per joint (batch-last rows), never an (n, B) array: stacking
     # the rows inside the loop lets XLA fuse the whole step into the concatenate and re-evaluate the

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxarm import _packing
-from jaxarm.integrators import warn_if_limits_unstable
+from jaxarm.integrators import check_dt, warn_if_limits_unstable
 from jaxarm.robot import Robot
 from jaxarm.sim import SimState
 from jaxarm.simulator import _any_tracer
@@ -112,7 +112,8 @@ class Stepper:
         simulator.check(robot, None, "Simulator.stepper")
         if dt is None:
             dt = simulator.dt
-        else:  # the Simulator warned for its own dt
+        else:  # the Simulator checked and warned for its own dt
+            check_dt("Simulator.stepper", dt)
             warn_if_limits_unstable("Simulator.stepper", robot, simulator.integrator, dt, simulator.substeps,
                                     simulator.limit_frequency, simulator.limit_damping_ratio)
         packed = _packing.pack(robot, (dt, simulator.limit_frequency, simulator.limit_damping_ratio))
