@@ -101,6 +101,8 @@ def _wls_and_prior_rmse(truth, W, y, W_h, y_h, prior):
     return _rmse(np.asarray(bp.base_regressor(W_h) @ wls.theta), y_h, n), _rmse(W_h @ prior, y_h, n)
 
 
+# WLS's covariance on this log is so ill-conditioned that some variances come out negative (ls.py warns).
+@pytest.mark.filterwarnings("ignore:invalid value encountered in sqrt")
 def test_regularised_fit_beats_wls_on_a_richer_trajectory(case):
     """One fit at a mid-grid weight (the cross-validated choice is the extended test below)."""
     truth, (W, y, qd, _), (W_h, _, qd_h, y_h), prior = case
@@ -114,13 +116,15 @@ def test_regularised_fit_beats_wls_on_a_richer_trajectory(case):
 
 
 @pytest.mark.extended
+@pytest.mark.filterwarnings("ignore:invalid value encountered in sqrt")
 def test_cross_validated_regularised_fit_beats_wls_on_a_richer_trajectory(case):
     truth, (W, y, qd, _), (W_h, _, qd_h, y_h), prior = case
     n = truth.dof
     cv = cross_validate(contiguous_blocks(W, y, qd, n, FOLDS), n, prior, GRID)
     assert cv.mse.shape == (len(GRID), FOLDS, n) and cv.converged.all()
     assert cv.chosen > GRID[0], cv.mean
-    fit = fit_consistent_regularized(W, y, qd, n, prior, regularization=cv.chosen)
+    fit = cv.fit
+    assert fit.regularization == cv.chosen
     assert fit.convergence.converged, fit.convergence.sentence()
     assert is_physically_consistent(fit.theta, n).all()
     rmse_wls, rmse_prior = _wls_and_prior_rmse(truth, W, y, W_h, y_h, prior)
@@ -135,7 +139,7 @@ def test_cross_validation_picks_the_smallest_weight_on_rich_noise_free_data(case
     n = truth.dof
     rich = fit_to_limits(truth, random_fourier(truth, 5, 10.0, seed=0), margin=0.1)
     W, y, qd, _ = _rows(truth, rich, 10.0, 30.0, 0.0, 1)
-    cv = cross_validate(contiguous_blocks(W, y, qd, n, FOLDS), n, prior, GRID)
+    cv = cross_validate(contiguous_blocks(W, y, qd, n, FOLDS), n, prior, GRID, refit=False)
     assert cv.chosen == GRID[0], cv.mean
 
 
@@ -144,7 +148,7 @@ def test_one_standard_error_rule_is_at_least_as_regularised(case):
     truth, (W, y, qd, _), _, prior = case
     n = truth.dof
     blocks = contiguous_blocks(W, y, qd, n, FOLDS)
-    cv = cross_validate(blocks, n, prior, GRID[1:4], rule="1se")
+    cv = cross_validate(blocks, n, prior, GRID[1:4], rule="1se", refit=False)
     best = int(np.argmin(cv.mean))
     assert cv.chosen_index >= best and cv.mean[cv.chosen_index] <= cv.mean[best] + cv.se[best]
 

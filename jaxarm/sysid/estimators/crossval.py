@@ -37,6 +37,8 @@ class CrossValidation:
         rule: ``"min"`` or ``"1se"`` (module docstring).
         converged: (G, K) bool: each fold's fit met its stopping rule.
         fold_blocks: for each fold, the indices of the blocks it holds out.
+        fit: the final ``RegularizedFit`` on all blocks at ``chosen`` (None when ``refit=False``),
+            reached along the grid from its largest weight down with warm starts, as the folds are.
     """
 
     grid: np.ndarray
@@ -49,6 +51,7 @@ class CrossValidation:
     rule: str
     converged: np.ndarray
     fold_blocks: tuple
+    fit: RegularizedFit | None = None
 
     def table(self) -> list:
         """One dict per (weight, fold): ``{"regularization", "fold", "mse": [n], "summed", "converged"}``."""
@@ -100,7 +103,8 @@ def _stack(blocks, rows):
 
 
 def cross_validate(blocks, dof: int, prior_theta, grid, *, folds: int | None = None, rule: str = "min",
-                   joint_model=None, prior_joint=None, progress: bool = False, **fit_kwargs) -> CrossValidation:
+                   joint_model=None, prior_joint=None, refit: bool = True, progress: bool = False,
+                   **fit_kwargs) -> CrossValidation:
     """K-fold cross-validation of ``regularization`` over contiguous time blocks.
 
     Each fold holds out a contiguous group of blocks and fits on the rest
@@ -118,10 +122,13 @@ def cross_validate(blocks, dof: int, prior_theta, grid, *, folds: int | None = N
         folds: K; default ``len(blocks)`` (each block one fold); otherwise the blocks are grouped
             into K contiguous groups.
         rule: ``"min"`` (default) or ``"1se"`` (module docstring).
+        refit: also fit all blocks at the chosen weight (``CrossValidation.fit``), warm-started
+            down the grid: at small weights a cold start can need far more Newton iterations (on
+            the Panda log, over 200 at 1e-7 cold against 23-94 warm; docs/sysid-real-joints.md).
         progress: print one line per (weight, fold).
 
     Returns:
-        ``CrossValidation``; refit on all blocks with ``chosen`` for the final model.
+        ``CrossValidation``.
 
     Raises:
         ValueError: fewer than 2 folds, an unknown rule, an empty or negative grid.
@@ -168,5 +175,19 @@ def cross_validate(blocks, dof: int, prior_theta, grid, *, folds: int | None = N
     else:
         within = np.flatnonzero(mean <= mean[best] + se[best])
         chosen = int(within.max())
+    final = None
+    if refit:
+        W = np.concatenate([b[0] for b in blocks])
+        y = np.concatenate([b[1] for b in blocks])
+        qd = np.concatenate([b[2] for b in blocks])
+        x = None
+        for g in range(G - 1, chosen - 1, -1):
+            final = fit_consistent_regularized(W, y, qd, dof, prior_theta, joint_model=joint_model,
+                                               prior_joint=prior_joint, regularization=float(grid[g]), init_x=x,
+                                               **fit_kwargs)
+            x = final.x
+            if progress:
+                print(f"cross-validation: all blocks, regularization {grid[g]:.3g}: "
+                      f"{final.convergence.sentence()}", flush=True)
     return CrossValidation(grid=grid, mse=mse, summed=summed, mean=mean, se=se, chosen=float(grid[chosen]),
-                           chosen_index=chosen, rule=rule, converged=converged, fold_blocks=fold_blocks)
+                           chosen_index=chosen, rule=rule, converged=converged, fold_blocks=fold_blocks, fit=final)
