@@ -43,10 +43,9 @@ def load_config(path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config {str(path)!r} does not exist")
-    try:
-        config = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML ({' '.join(str(err).split())})") from None
+    from jaxarm.model_io import load_yaml
+
+    config = load_yaml(path.read_text(), str(path), ConfigError)  # bounded aliases and messages
     validate(config, origin=str(path), warn=lambda text: None)  # fail before any work, naming the file
     return config
 

@@ -89,7 +89,9 @@ def _joint_law(key, value, dof):
         path = Path(value)
         if not path.is_file():
             raise ConfigError(f"{key}={value!r}: no such file")
-        value = yaml.safe_load(path.read_text())
+        from jaxarm.model_io import load_yaml
+
+        value = load_yaml(path.read_text(), str(path), ConfigError)
     if not isinstance(value, dict):
         raise ConfigError(f"{key}: expected a mapping; got {type(value).__name__}")
     try:

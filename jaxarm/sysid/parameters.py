@@ -149,7 +149,8 @@ def theta_to_robot(template: Robot, theta: jax.Array) -> Robot:
         shape = template.inertia_per_q2 / safe_mass[:, None, None]
         changes["inertia_per_q2"] = jnp.where(tele[:, None, None], mass[:, None, None] * shape,
                                               template.inertia_per_q2)
-    return template.replace(**changes)
+    # Unchecked: least-squares estimates may be unphysical (``is_physically_consistent`` says which).
+    return template.replace_unchecked(**changes)
 
 
 def reference_theta(robot: Robot) -> jax.Array:

@@ -33,7 +33,7 @@ def _scaled_robot(robot: Robot, free, log_scales):
     for (field, index), s in zip(free, log_scales):
         current = fields.get(field, getattr(robot, field))
         fields[field] = current.at[index].multiply(jnp.exp(s))
-    return robot.replace(**fields)
+    return robot.replace_unchecked(**fields)  # positive scales keep a physical robot physical
 
 
 @dataclasses.dataclass(frozen=True)
