@@ -102,6 +102,7 @@ def _wls_and_prior_rmse(truth, W, y, W_h, y_h, prior):
 
 
 # WLS's covariance on this log is so ill-conditioned that some variances come out negative (ls.py warns).
+@pytest.mark.extended
 @pytest.mark.filterwarnings("ignore:invalid value encountered in sqrt")
 def test_regularised_fit_beats_wls_on_a_richer_trajectory(case):
     """One fit at a mid-grid weight (the cross-validated choice is the extended test below)."""
@@ -153,10 +154,14 @@ def test_one_standard_error_rule_is_at_least_as_regularised(case):
     assert cv.chosen_index >= best and cv.mean[cv.chosen_index] <= cv.mean[best] + cv.se[best]
 
 
-def test_cross_validation_errors_name_the_argument(case):
-    truth, (W, y, qd, _), _, prior = case
-    n = truth.dof
+def test_cross_validation_errors_name_the_argument():
+    n, samples = 2, 30
+    rng = np.random.default_rng(0)
+    W, y, qd = rng.normal(size=(samples * n, 13 * n)), rng.normal(size=samples * n), rng.normal(size=(samples, n))
+    prior = np.ones(13 * n)
     blocks = contiguous_blocks(W, y, qd, n, FOLDS)
+    assert [b[2].shape[0] for b in blocks] == [10, 10, 10]
+    np.testing.assert_array_equal(np.concatenate([b[0] for b in blocks]), W)
     with pytest.raises(ValueError, match="rule='mean'"):
         cross_validate(blocks, n, prior, GRID, rule="mean")
     with pytest.raises(ValueError, match="folds=1"):
