@@ -28,15 +28,18 @@ Time axis (the log's steps range from 0.7 to 8.8 ms; ``docs/panda-published-mode
 what the log holds). The timestamps are the host's, not the robot's: 1238 rows repeat the previous
 row's q and qd exactly under a new timestamp, and between distinct rows the motion
 ``dq . qd / |qd|^2`` is an integer number of milliseconds (1 ms in 92 % of steps, 2 ms in 8 %, up to
-9 ms) while the host's step jitters between 0.8 and 1.1 ms around it. So the robot sampled at 1 kHz
+16 ms) while the host's step jitters between 0.8 and 1.1 ms around it. So the robot sampled at 1 kHz
 and the logger dropped and repeated samples. The tables use **robot time**: the repeats dropped,
 every remaining sample placed on the robot's 1 kHz grid (step count = motion / (qd 1 ms), rounded;
 where |qd| < 0.2 rad/s the host's step, rounded), the dropped grid points of qd filled by a cubic
-spline, and a zero-phase Savitzky-Golay derivative (cubic, 51 samples = 51 ms,
-``scipy.signal.savgol_filter``, deriv=1) read at the samples. A sensitivity table repeats the whole-log
-figures on **host time** (repeats dropped, qd resampled onto a uniform 1 kHz grid by a cubic spline in
-host time, filtered the same way, the derivative interpolated back to the sample times). Samples
-within half a window of either end are left out of every error.
+spline, and a zero-phase Savitzky-Golay derivative (cubic, 201 samples = 201 ms, -3 dB near 6 Hz,
+``scipy.signal.savgol_filter``, deriv=1) read at the samples. The excitation (5 harmonics of
+0.075 Hz, a 1 Hz ramp at each end) has little above 1 Hz, while the logged qd is noisy: with 51 ms
+the summed MSE of every model is about three times larger. A sensitivity table gives the whole-log
+figures for 51, 101, 201 and 401 ms, and for 201 ms on **host time** (repeats dropped, qd
+resampled onto a uniform 1 kHz grid by a cubic spline in host time, filtered the same way, the
+derivative interpolated back to the sample times). Samples within half the longest window
+(200 ms) of either end are left out of every error.
 
 Errors: per joint, RMSE [N m] and MSE [N^2 m^2] of prediction - measurement, over the whole log,
 its last 7 s, and three contiguous blocks of equal duration; the summed MSE over the 7 joints.
@@ -60,7 +63,8 @@ DEFAULT_DATA = REPO.parent / "shared" / "data" / "panda-gaz2019"
 MODELS = REPO / "configs" / "sysid" / "models"
 DOF = 7
 RATE = 1000.0  # Hz, the Panda's control and logging rate (robot side)
-SG_WINDOW, SG_ORDER = 51, 3
+SG_WINDOW, SG_ORDER = 201, 3  # 201 ms: -3 dB near 6 Hz; the trajectory's highest harmonic is 0.375 Hz
+SENSITIVITY_WINDOWS = (51, 101, 401)
 # Gaz et al., supplementary material Table IV (column p-hat): torque MSE on 10 validation trajectories
 # of 10 s each, which are not published. Quoted, for context only.
 QUOTED_MSE = [0.4068, 1.0282, 0.5951, 0.4231, 0.1749, 0.0403, 0.0267]
@@ -123,7 +127,8 @@ def robot_steps(log: dict, min_speed: float = 0.2) -> tuple[np.ndarray, np.ndarr
     return np.maximum(1, np.rint(estimate)).astype(int), estimate
 
 
-def accelerations(times: np.ndarray, qd: np.ndarray, grid_index: np.ndarray | None) -> np.ndarray:
+def accelerations(times: np.ndarray, qd: np.ndarray, grid_index: np.ndarray | None,
+                  window: int = SG_WINDOW) -> np.ndarray:
     """(N, 7) qdd [rad/s^2]: zero-phase Savitzky-Golay derivative on a uniform 1 kHz grid.
 
     Args:
@@ -131,6 +136,7 @@ def accelerations(times: np.ndarray, qd: np.ndarray, grid_index: np.ndarray | No
         qd: (N, 7) logged velocities.
         grid_index: (N,) increasing integer robot periods of the samples, or None to resample qd in
             host time.
+        window: Savitzky-Golay window [samples at 1 kHz], odd.
     """
     from scipy.interpolate import CubicSpline
     from scipy.signal import savgol_filter
@@ -138,11 +144,11 @@ def accelerations(times: np.ndarray, qd: np.ndarray, grid_index: np.ndarray | No
     if grid_index is not None:
         grid = np.arange(grid_index[0], grid_index[-1] + 1)
         filled = CubicSpline(grid_index, qd, axis=0)(grid)
-        qdd_grid = savgol_filter(filled, SG_WINDOW, SG_ORDER, deriv=1, delta=1.0 / RATE, axis=0)
+        qdd_grid = savgol_filter(filled, window, SG_ORDER, deriv=1, delta=1.0 / RATE, axis=0)
         return qdd_grid[grid_index - grid_index[0]]
     grid = np.arange(times[0], times[-1], 1.0 / RATE)
     filled = CubicSpline(times, qd, axis=0)(grid)
-    qdd_grid = savgol_filter(filled, SG_WINDOW, SG_ORDER, deriv=1, delta=1.0 / RATE, axis=0)
+    qdd_grid = savgol_filter(filled, window, SG_ORDER, deriv=1, delta=1.0 / RATE, axis=0)
     return CubicSpline(grid, qdd_grid, axis=0)(times)
 
 
@@ -270,10 +276,12 @@ def main(argv=None) -> int:
     host_dt = np.diff(raw["t"])
 
     # Accelerations on both time axes; errors on the samples away from the filter's edges.
-    qdd = {"robot": accelerations(log["t"], log["qd"], index),
-           "logged": accelerations(log["t"], log["qd"], None)}
+    qdd = {("robot", SG_WINDOW): accelerations(log["t"], log["qd"], index),
+           ("host", SG_WINDOW): accelerations(log["t"], log["qd"], None)}
+    for window in SENSITIVITY_WINDOWS:
+        qdd[("robot", window)] = accelerations(log["t"], log["qd"], index, window)
     robot_time = index / RATE
-    half = SG_WINDOW // 2 / RATE
+    half = max((SG_WINDOW,) + SENSITIVITY_WINDOWS) // 2 / RATE
     keep = (robot_time >= robot_time[0] + half) & (robot_time <= robot_time[-1] - half)
     q, qd, tau = log["q"], log["qd"], log["tau"]
 
@@ -286,15 +294,14 @@ def main(argv=None) -> int:
     rigid_panda = panda.replace(viscous=panda.viscous * 0, coulomb=panda.coulomb * 0)
 
     predictions = {}
-    for axis in ("robot", "logged"):
-        a = qdd[axis]
-        predictions[axis] = {
+    for variant, a in qdd.items():
+        predictions[variant] = {
             "`panda` (bundled, its tanh friction)": jaxarm_torques(panda, q, qd, a),
             "`panda` rigid body + Gaz sigmoid": jaxarm_torques(rigid_panda, q, qd, a) + tau_f,
             "`panda_gaz2019` + Gaz sigmoid (their published model)": jaxarm_torques(gaz, q, qd, a) + tau_f,
         }
-        if args.gaz_exe:
-            predictions[axis]["their compiled C++ (cross-check)"] = compiled_torques(args.gaz_exe, q, qd, a)
+        if args.gaz_exe and variant == ("robot", SG_WINDOW):
+            predictions[variant]["their compiled C++ (cross-check)"] = compiled_torques(args.gaz_exe, q, qd, a)
 
     t_end = robot_time[keep][-1]
     t0 = robot_time[keep][0]
@@ -302,7 +309,7 @@ def main(argv=None) -> int:
     segments = {"whole log": keep, "last 7 s": keep & (robot_time >= t_end - 7.0)}
     for b in range(3):
         upper = robot_time <= edges[b + 1] if b == 2 else robot_time < edges[b + 1]
-        segments[f"block {b + 1} ({edges[b]:.2f}-{edges[b + 1]:.2f} s)"] = keep & (robot_time >= edges[b]) & upper
+        segments[f"block {b + 1} of 3"] = keep & (robot_time >= edges[b]) & upper
     rigid_rows = rigid_body_differences({"`panda`": panda, "`panda_gaz2019`": gaz}, args.gaz_exe)
     elapsed = time.perf_counter() - start
 
@@ -350,7 +357,8 @@ def main(argv=None) -> int:
             f"RMS measured torque per joint [N m]: {_list(np.sqrt(np.mean(tau[keep] ** 2, axis=0)))}; "
             f"mean: {_list(np.mean(tau[keep], axis=0))}.", "",
             "## Accelerations", "",
-            f"Zero-phase Savitzky–Golay derivative of the logged qd (cubic, {SG_WINDOW} samples at 1 kHz). "
+            f"Zero-phase Savitzky–Golay derivative of the logged qd (cubic, {SG_WINDOW} samples at 1 kHz; other "
+            "windows in the sensitivity table). "
             "**Robot time** (used for every table below): repeats dropped, each sample placed on the 1 kHz grid "
             "by the step count above, dropped grid points of qd filled by a cubic spline, derivative read at the "
             "samples. **Host time** (only in the sensitivity table): the logged timestamps, qd resampled onto a "
@@ -362,7 +370,7 @@ def main(argv=None) -> int:
         out += [f"## {name[0].upper() + name[1:]}: {span[0]:.2f}-{span[-1]:.2f} s robot time, {int(mask.sum())} samples", "",
                 f"| RMSE [N m] | {joints} | ΣMSE [N² m²] |", rule]
         table_mse = []
-        for model, pred in predictions["robot"].items():
+        for model, pred in predictions[("robot", SG_WINDOW)].items():
             rmse, mse = errors(pred[mask], tau[mask])
             out.append(_row(model, rmse, 3, f"{mse.sum():.3f}"))
             table_mse.append(_row(model, mse, 3, f"{mse.sum():.3f}"))
@@ -370,13 +378,21 @@ def main(argv=None) -> int:
     # Offsets: the mean error per joint on the whole log.
     out += ["## Mean error (prediction − measurement) on the whole log [N m]", "",
             f"| model | {joints} |", "|---" * (DOF + 1) + "|"]
-    for model, pred in predictions["robot"].items():
+    for model, pred in predictions[("robot", SG_WINDOW)].items():
         out.append(_row(model, np.mean(pred[keep] - tau[keep], axis=0), 3))
-    out += ["", "## Sensitivity to the time axis: summed MSE [N² m²], whole log", "",
-            "| model | robot time | host time |", "|---|---|---|"]
-    for model in predictions["robot"]:
-        sums = [errors(predictions[ax][model][keep], tau[keep])[1].sum() for ax in ("robot", "logged")]
-        out.append(f"| {model} | {sums[0]:.3f} | {sums[1]:.3f} |")
+    out.append("")
+    variants = [("robot", w) for w in sorted(SENSITIVITY_WINDOWS + (SG_WINDOW,))] + [("host", SG_WINDOW)]
+    out += ["## Sensitivity to the acceleration filter and the time axis: summed MSE [N² m²], whole log", "",
+            "| model | " + " | ".join(f"{ax} time, {w} ms" for ax, w in variants) + " |",
+            "|---" * (len(variants) + 1) + "|"]
+    for model in predictions[("robot", SG_WINDOW)]:
+        sums = [errors(predictions[v][model][keep], tau[keep])[1].sum() if model in predictions[v] else np.nan
+                for v in variants]
+        out.append(f"| {model} | " + " | ".join("—" if np.isnan(x) else f"{x:.3f}" for x in sums) + " |")
+    out += ["", f"The logged qd is noisy; a short window passes that noise into qdd and, through M(q), into "
+            f"every torque (joints 1-4 above all), so the window changes the error more than the choice of model. The tables use "
+            f"{SG_WINDOW} ms (cubic, -3 dB near {4 / (3.2 * SG_WINDOW - 4.6) * RATE:.1f} Hz); the trajectory "
+            "(5 harmonics of 0.075 Hz after a 1 Hz start ramp, `gen_params.txt`) has little above 1 Hz.", ""]
     out += ["", "## For context: Gaz et al.'s own validation (quoted, not measured here)", "",
             "Supplementary material, Table IV, p̂ parameters: torque MSE on 10 validation trajectories "
             "of 10 s each (not published), per joint [N² m²]:", "",
