@@ -124,7 +124,7 @@ def cross_validate(blocks, dof: int, prior_theta, grid, *, folds: int | None = N
         rule: ``"min"`` (default) or ``"1se"`` (module docstring).
         refit: also fit all blocks at the chosen weight (``CrossValidation.fit``), warm-started
             down the grid: at small weights a cold start can need far more Newton iterations (on
-            the Panda log, over 200 at 1e-7 cold against 23-94 warm; docs/sysid-real-joints.md).
+            the Panda log at 1e-7: over 200 cold, 102 warm; docs/sysid-real-joints.md).
         progress: print one line per (weight, fold).
 
     Returns:
