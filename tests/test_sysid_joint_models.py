@@ -52,7 +52,8 @@ def _reference(spec, p, qd):
     elif spec.coulomb == "stribeck":
         tau += (p["fc"] + (p["fs"] - p["fc"]) * np.exp(-((qd / p["vs"]) ** 2))) * np.tanh(qd / p["vc"])
     elif spec.coulomb == "gaz_sigmoid":
-        tau += p["phi1"] / (1 + np.exp(-p["phi2"] * (qd + p["phi3"]))) - p["phi1"] / (1 + np.exp(-p["phi2"] * p["phi3"]))
+        tau += (p["phi1"] / (1 + np.exp(-p["phi2"] * (qd + p["phi3"])))
+                - p["phi1"] / (1 + np.exp(-p["phi2"] * p["phi3"])))
     return tau
 
 
@@ -190,6 +191,7 @@ def _recover(spec, truth, start):
         assert err.max() < RECOVERY_TOL, (name, fit.joint_params[name], value)
 
 
+@pytest.mark.extended
 def test_recovers_offset_and_identified_smoothing_velocity():
     spec = jm.JointModel(offset=True, coulomb="identified_smoothing")
     truth = dict(offset=np.array([0.3, -0.2, 1.5, -0.05]), fv=np.array([0.1, 0.2, 2.0, 0.02]),

@@ -386,7 +386,8 @@ def to_dict(spec: JointModel, params: dict, joint_names=None) -> dict:
     }[spec.coulomb]
     terms = (["offset"] if spec.offset else []) + (["fv qd"] if spec.viscous else []) + ([equation] if equation else [])
     out = {"spec": dataclasses.asdict(spec), "equation": "tau_joint = " + (" + ".join(terms) or "0"),
-           "parameters": {name: [float(x) for x in np.asarray(params[name]).reshape(-1)] for name in parameter_names(spec)},
+           "parameters": {name: [float(x) for x in np.asarray(params[name]).reshape(-1)]
+                          for name in parameter_names(spec)},
            "units": {name: _PARAMETERS[name][1] for name in parameter_names(spec)}}
     if joint_names is not None:
         out["joints"] = [str(name) for name in joint_names]

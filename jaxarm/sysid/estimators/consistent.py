@@ -496,7 +496,8 @@ def fit_consistent_regularized(W, y, qd, dof: int, prior_theta, *, joint_model=N
     if row_weights is not None:
         row_weights = jnp.asarray(row_weights, dtype=dtype)
         if row_weights.shape != (rows,):
-            raise ValueError(f"fit_consistent_regularized: row_weights of shape {row_weights.shape}; expected ({rows},)")
+            raise ValueError(f"fit_consistent_regularized: row_weights of shape {row_weights.shape}; "
+                             f"expected ({rows},)")
         w = w * row_weights
     spec = joint_model
     if spec is None:
@@ -504,14 +505,16 @@ def fit_consistent_regularized(W, y, qd, dof: int, prior_theta, *, joint_model=N
     else:
         W_rb, names = W[:, : 11 * n], jm.parameter_names(spec)
         if prior_joint is None:
-            prior_joint = jm.parameters_from_friction(spec, prior[11 * n: 12 * n], prior[12 * n:], spec.coulomb_velocity)
+            prior_joint = jm.parameters_from_friction(spec, prior[11 * n: 12 * n], prior[12 * n:],
+                                                      spec.coulomb_velocity)
         prior_joint = {k: jnp.asarray(prior_joint[k], dtype=dtype) for k in names}
     k_rb = W_rb.shape[1]  # 11 n or 13 n
     phi0_links = np.stack([link_to_log_cholesky(link) for link in np.asarray(prior[: 10 * n]).reshape(n, 10)])
     J0 = jax.vmap(_pseudo_from_phi)(jnp.asarray(phi0_links, dtype=dtype))
     z_prior = jnp.concatenate([prior[10 * n: k_rb]] + [prior_joint[k] for k in names])
     problem = dict(W=W_rb, y=y, qd=qd, w=w, data_scale=jnp.sum((w * y) ** 2) + 1e-300,
-                   J0_inv=jnp.linalg.inv(J0), logdet_J0=jax.vmap(_log_cholesky_log_det)(jnp.asarray(phi0_links, dtype=dtype)),
+                   J0_inv=jnp.linalg.inv(J0),
+                   logdet_J0=jax.vmap(_log_cholesky_log_det)(jnp.asarray(phi0_links, dtype=dtype)),
                    z_prior=z_prior, prior=prior,
                    scale=jnp.maximum(jnp.abs(prior), 1e-2 * jnp.max(jnp.abs(prior))),
                    regularization=jnp.asarray(regularization, dtype=dtype),
