@@ -71,7 +71,7 @@ def _config(folder, paths, heldout, **extra):
                  "filter": {"decimate": 4}},
         "joint_model": {"offset": True, "viscous": True, "coulomb": "identified_smoothing",
                         "coulomb_velocity": 0.05},
-        "regularization": {"folds": 3, "grid": [0.0, 1e-3]},
+        "regularization": {"folds": 3, "grid": [1e-6, 1e-4]},
         "fit": {"steps": 100},
         "compare": ["planar2"],
     }
@@ -79,18 +79,21 @@ def _config(folder, paths, heldout, **extra):
     return config
 
 
-@pytest.mark.filterwarnings("ignore::DeprecationWarning")
-def test_real_log_pipeline_identifies_offsets_and_friction_the_initial_model_lacks(logs):
+@pytest.mark.parametrize("nested", [False, pytest.param(True, marks=pytest.mark.extended)])
+def test_real_log_pipeline_identifies_offsets_and_friction_the_initial_model_lacks(logs, nested):
     folder, paths, heldout = logs
     path = folder / "config.yaml"
-    path.write_text(yaml.safe_dump(_config(folder, paths, heldout)))
+    config = _config(folder, paths, heldout, output=str(folder / f"run-{nested}"))
+    config["regularization"]["nested"] = nested
+    path.write_text(yaml.safe_dump(config))
     assert main([str(path), "--no-progress"]) == 0
-    run = folder / "run"
+    run = folder / f"run-{nested}"
     for name in ("model.yaml", "joint_model.yaml", "report.md", "metrics.json", "convergence.png",
                  "torque_prediction.png", "residuals.png", "residual_spectrum.png"):
         assert (run / name).is_file(), name
     m = json.loads((run / "metrics.json").read_text())
     assert m["cv_folds"] == 3 and len(m["samples"]["fold_samples"]) == 3
+    assert m["regularization"]["nested"] == nested and len(m["regularization"]["nested_weights"]) == 3
     assert m["consistent"] and m["fit_convergence"]["converged"], m["fit_convergence"]
     # Cross-validated (nested) and held-out torque errors at the noise floor, far below the initial model's.
     assert max(m["cv_pooled_rmse"]["identified"]) < 3 * NOISE, m["cv_pooled_rmse"]
@@ -117,7 +120,9 @@ def test_real_log_pipeline_identifies_offsets_and_friction_the_initial_model_lac
     ({"regularization": {"weight": "auto"}}, r"regularization.weight='auto'; expected a number >= 0 or 'cv'"),
     ({"regularization": {"folds": 1}}, r"regularization.folds=1; expected at least 2"),
     ({"compare": [{"robot": "planar2", "colour": "red"}]}, r"compare\[0\]=.*expected a model name/path"),
-    ({"estimator": "iv"}, r"estimator='iv': with data.logs use 'wls' or 'ols'"),
+    ({"estimator": "iv"}, r"estimator='iv' simulates the experiment.*with a log \(data.path, data.logs\) use 'wls'"),
+    ({"estimator": "simulation_error", "fit": {"free": [["mass", 0]]}},
+     r"estimator='simulation_error': with data.logs use 'wls' or 'ols'"),
 ])
 def test_real_log_config_errors_are_one_line_with_exit_status_2(logs, capsys, change, message):
     import re

@@ -42,7 +42,7 @@ _DATA_SYNTHETIC = {
 _DATA_LOG = {"path": (str, None), "heldout_path": (str, None)}
 # Real logs (jaxarm.sysid.log_identification): several logs, held-out logs or a held-out time block.
 _DATA_LOGS = {"logs": (list, None), "heldout_logs": (list, None), "heldout_block": (dict, None),
-              "joint_names": (list, None)}
+              "joint_names": (list, None), "drop_repeated": (bool, False)}
 _DATA_COMMON = {"integrator": (str, "rk4"), "substeps": (int, 4), "dynamics": (str, "reference"), "filter": _FILTER}
 _FIT_LINEAR = {"steps": (int, 300), "solver": (str, "lm"), "tol": (NUMBER, 1e-14), "chi2_tol": (NUMBER, 1e-4)}
 _FIT_SHOOTING = {"steps": (int, 50), "free": (list, None), "initial_factors": (list, None), "window": (int, 20),
@@ -66,7 +66,7 @@ SCHEMA = {
     # Real logs only (data.logs):
     "joint_model": (dict, None),
     "regularization": {"weight": ((int, float, str), "cv"), "grid": (list, None), "folds": (int, 3),
-                       "rule": (str, "min")},
+                       "rule": (str, "min"), "nested": (bool, False)},
     "compare": (list, None),
 }
 _LOGS_ONLY = ("joint_model", "regularization", "compare")
@@ -163,6 +163,10 @@ def validate(config, origin: str = "config", warn=None) -> dict:
     estimator = cfg.get("estimator", "wls")
     if estimator not in ESTIMATORS:
         raise ConfigError(f"estimator={estimator!r}; expected one of {list(ESTIMATORS)}")
+    if logs and estimator == "simulation_error":
+        raise ConfigError(f"estimator={estimator!r}: with data.logs use 'wls' or 'ols' (the linear estimate "
+                          "reported beside the regularised consistent fit); the simulation-error fit takes one "
+                          "uniformly sampled log as data.path")
 
     # Which model is which.
     if log:
@@ -184,7 +188,7 @@ def validate(config, origin: str = "config", warn=None) -> dict:
                 raise ConfigError(f"{key}: {why}")
         if estimator == "iv":
             raise ConfigError("estimator='iv' simulates the experiment (its reference trajectory and control law), "
-                              "which jaxarm-sysid knows for synthetic data only; with data.path use 'wls'")
+                              "which jaxarm-sysid knows for synthetic data only; with a log (data.path, data.logs) use 'wls'")
     else:
         if cfg.get("initial_model") is not None:
             raise ConfigError("initial_model is the starting model of a log (data.path); for synthetic data 'robot' "
@@ -276,9 +280,6 @@ _HELDOUT_BLOCK = ("log", "start", "stop")
 def _check_logs(cfg):
     """The real-log keys (``data.logs`` and what goes with it)."""
     data = cfg["data"]
-    if cfg["estimator"] not in ("ols", "wls"):
-        raise ConfigError(f"estimator={cfg['estimator']!r}: with data.logs use 'wls' or 'ols' (the linear estimate "
-                          "reported beside the regularised consistent fit)")
     for key in ("logs", "heldout_logs"):
         entries = data[key]
         if entries is None:

@@ -74,6 +74,7 @@ __all__ = [
     "RESAMPLE_METHODS",
     "split_blocks",
     "split_at_gaps",
+    "drop_repeated_states",
     "time_slice",
 ]
 
@@ -646,6 +647,30 @@ def time_slice(data: SysIdData, start: float | None = None, stop: float | None =
         raise ValueError(f"time_slice: [{start!r}, {stop!r}) s holds {max(hi - lo, 0)} sample(s) of {_name(data)} "
                          f"(t from {float(t[0]):.9g} to {float(t[-1]):.9g} s); expected at least 2")
     return data.slice(lo, hi)
+
+
+def drop_repeated_states(data: SysIdData) -> tuple[SysIdData, int]:
+    """The log without the rows that repeat the previous row's positions (and velocities, when
+    logged) exactly, under a later timestamp; and how many were dropped.
+
+    A logger that polls the robot faster than the robot publishes reads the same state twice and
+    stamps it with its own (later) clock, so the repeat sits at the wrong time: a derivative filter
+    would read it as the arm standing still for a step. The first row of each run is kept. A real
+    arm at rest repeats its encoder readings too; then the dropped rows held no motion.
+
+    Raises:
+        ValueError: fewer than 2 rows left.
+    """
+    same = np.all(data.q[1:] == data.q[:-1], axis=1)
+    if data.qd is not None:
+        same &= np.all(data.qd[1:] == data.qd[:-1], axis=1)
+    keep = np.concatenate([[True], ~same])
+    if keep.sum() < 2:
+        raise ValueError(f"drop_repeated_states: {_name(data)} keeps {int(keep.sum())} row(s); expected at least 2")
+    pick = lambda x: None if x is None else x[keep]
+    out = SysIdData(t=data.t[keep], q=data.q[keep], tau=data.tau[keep], qd=pick(data.qd), qdd=pick(data.qdd),
+                    source=data.source)
+    return out, int((~keep).sum())
 
 
 def split_at_gaps(data: SysIdData, max_step: float) -> list[SysIdData]:

@@ -14,11 +14,13 @@ the fit has not seen, beside the models the user already has. Stages of ``identi
    (``prepare_logs``), so no derivative filter runs across a fold's edge or a log's seam.
 4. **linear estimate** -- (weighted) least squares on the base regressor with the joint model's
    linear columns at its starting nonlinear values: the classical estimate, reported, not used.
-5. **cross-validation** -- the regularised consistent fit (``fit_regularized``) on all folds but
-   one, scored on the one left out, for each weight of the grid. The weight of the final model is
-   the grid value with the lowest mean held-out summed MSE. The cross-validated figures of the
-   report are *nested*: for each outer fold the weight is chosen by the same rule on the other
-   folds only, so the held-out fold never chooses its own weight.
+5. **cross-validation** -- the regularised consistent fit (``fit_consistent_regularized``) on all
+   folds but one, scored on the one left out, for each weight of the grid
+   (``estimators.crossval``). The weight of the final model follows ``regularization.rule``
+   (lowest mean held-out summed MSE, or the one-standard-error rule). With
+   ``regularization.nested`` the reported figures are nested: for each outer fold the weight is
+   chosen by the same rule on the other folds only, so the held-out fold never takes part in
+   choosing its own weight (``K (K - 1) G`` more fits).
 6. **final fit** -- on every training fold with the chosen weight; evaluated on the held-out
    data when there is any; ``model.yaml`` (what a ``Robot`` holds: rigid body, armature, friction
    projected onto ``viscous qd + coulomb tanh(qd / v_c)``) and ``joint_model.yaml`` (the full law,
@@ -140,6 +142,11 @@ def _read(cfg, dof):
     read = lambda source: read_log(source, dof, joint_names=names)
     logs = [read(s) for s in dcfg["logs"]]
     heldout = [read(s) for s in (dcfg["heldout_logs"] or [])]
+    dropped = [0] * (len(logs) + len(heldout))
+    if dcfg["drop_repeated"]:  # stale re-reads of the robot's state under the logger's later timestamp
+        both = [sd.drop_repeated_states(log) for log in logs + heldout]
+        logs, heldout = [b[0] for b in both[:len(logs)]], [b[0] for b in both[len(logs):]]
+        dropped = [b[1] for b in both]
     block = dcfg["heldout_block"]
     if block is not None:
         index = int(block.get("log", 0))
@@ -157,7 +164,7 @@ def _read(cfg, dof):
                 pieces.append(piece)
         heldout.append(sd.time_slice(log, start, stop))
         logs = logs[:index] + pieces + logs[index + 1:]
-    return logs, heldout
+    return logs, heldout, dropped
 
 
 def _prepare(cfg, logs, what):
@@ -340,33 +347,35 @@ class _CrossValidation:
     nested_mse: list             # per outer fold, (n,) held-out MSE of the fit with that weight
 
 
-def _cross_validate(problem, folds, grid, rule, on_fold) -> _CrossValidation:
-    """Time-block cross-validation of the regularisation weight, nested for the reported figures.
+def _cross_validate(problem, folds, grid, rule, nested, on_fold) -> _CrossValidation:
+    """Time-block cross-validation of the regularisation weight, and the final fit.
 
     ``estimators.crossval.cross_validate`` over all K folds gives, for every weight, the fit on
-    K-1 folds scored on the fold left out, and the weight of the final model. For the reported
-    error of fold ``h`` the weight is chosen by the same rule on the other folds only (an inner
-    cross-validation), and the score is that weight's entry of the full table: the held-out fold
-    never chooses its own weight.
+    K-1 folds scored on the fold left out, the weight of the final model (``rule``) and the final
+    fit on every fold at that weight. The reported error of fold ``h`` is the chosen weight's entry
+    of that table; with ``nested``, the weight for fold ``h`` is chosen by the same rule on the
+    other folds only (an inner cross-validation, ``K (K - 1) G`` more fits), so the held-out fold
+    never takes part in choosing its own weight.
     """
     from jaxarm.sysid.estimators.crossval import cross_validate
 
     K = len(folds)
     blocks = [(f.W, f.tau.reshape(-1), f.qd) for f in (_stack(fold) for fold in folds)]
-    run = lambda chosen_blocks: cross_validate(
+    run = lambda chosen_blocks, refit: cross_validate(
         chosen_blocks, problem.robot.dof, problem.prior_theta, grid, joint_model=problem.spec,
-        prior_joint=problem.joint_prior, weights=problem.joint_weights, steps=problem.steps, rule=rule)
-    full = run(blocks)
+        prior_joint=problem.joint_prior, weights=problem.joint_weights, steps=problem.steps, rule=rule,
+        refit=refit)
+    full = run(blocks, True)
     on_fold()
-    nested_w, nested_mse = [], []
+    weights = []
     for h in range(K):
         others = [b for k, b in enumerate(blocks) if k != h]
-        w_h = run(others).chosen if len(others) >= 2 and len(grid) > 1 else full.chosen
-        g = int(np.flatnonzero(np.isclose(full.grid, w_h))[0])
-        nested_w.append(float(w_h))
-        nested_mse.append(full.mse[g, h])
+        inner = nested and len(others) >= 2 and len(grid) > 1
+        weights.append(float(run(others, False).chosen) if inner else float(full.chosen))
         on_fold()
-    return _CrossValidation(full=full, nested_weights=nested_w, nested_mse=nested_mse)
+    rows = [int(np.flatnonzero(np.isclose(full.grid, w))[0]) for w in weights]
+    return _CrossValidation(full=full, nested_weights=weights,
+                            nested_mse=[full.mse[g, h] for h, g in enumerate(rows)])
 
 
 # ---------------------------------------------------------------- the pipeline
@@ -397,7 +406,7 @@ def identify(cfg: dict, out: Path, progress: bool = True) -> dict:
     compared = _compared_models(cfg, robot)
     timings = {}
     t0 = time.perf_counter()
-    logs, heldout = _read(cfg, dof)
+    logs, heldout, dropped = _read(cfg, dof)
     timings["read"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     folds = _folds(cfg, logs, robot)
@@ -415,17 +424,14 @@ def identify(cfg: dict, out: Path, progress: bool = True) -> dict:
         problem = dataclasses.replace(problem, joint_weights=1.0 / np.maximum(linear.result.joint_sigma, 1e-12))
     timings["linear"] = time.perf_counter() - t0
     grid = _grid(cfg)
-    bar = tqdm(total=len(folds) + 2, desc="jaxarm-sysid: cross-validation (all folds, then nested per fold)",
-               disable=not progress)
+    nested = bool(cfg["regularization"]["nested"])
+    bar = tqdm(total=1 + len(folds), desc="jaxarm-sysid: cross-validation and final fit"
+               + (", then nested per fold" if nested else ""), disable=not progress)
     t0 = time.perf_counter()
-    cv = _cross_validate(problem, folds, grid, cfg["regularization"]["rule"], on_fold=lambda: bar.update(1))
-    timings["cross_validation"] = time.perf_counter() - t0
-    weight = cv.full.chosen if cfg["regularization"]["weight"] == "cv" else float(cfg["regularization"]["weight"])
-    t0 = time.perf_counter()
-    final = _fit(problem, train, weight)
-    bar.update(1)
+    cv = _cross_validate(problem, folds, grid, cfg["regularization"]["rule"], nested, on_fold=lambda: bar.update(1))
     bar.close()
-    timings["final_fit"] = time.perf_counter() - t0
+    timings["cross_validation_and_final_fit"] = time.perf_counter() - t0
+    weight, final = float(cv.full.chosen), cv.full.fit
 
     # Cross-validated comparison: the nested fold predictions beside every compared model.
     stacked = [_stack(fold) for fold in folds]
@@ -453,12 +459,13 @@ def identify(cfg: dict, out: Path, progress: bool = True) -> dict:
     else:  # the plots show the last time block, predicted by a fit on the others with its nested weight
         h = stacked[-1]
         others = _stack([f for k, f in enumerate(stacked) if k != len(stacked) - 1])
-        last = (h, {"identified": _predict(_fit(problem, others, cv.nested_weights[-1]), h),
+        last = (h, {"identified": _predict(_fit(problem, others, cv.nested_weights[-1], init_x=final.x), h),
                     **{name: p[-1] for name, p in fold_preds.items()}})
 
     identified_robot, law = _to_models(problem, final)
     metrics = _metrics(cfg, robot, spec, logs, heldout, folds, held_rows, cv, weight, final, linear, pooled,
                        cv_mse, counts, held, timings, prior_source, started)
+    metrics["samples"]["repeated_rows_dropped"] = dropped
     _write(out, robot, identified_robot, law, metrics, final, held if held is not None else last,
            held is not None)
     return metrics
@@ -518,6 +525,7 @@ def _metrics(cfg, robot, spec, logs, heldout, folds, held_rows, cv, weight, fina
         "regularization": {"grid": np.asarray(cv.full.grid).tolist(), "chosen": weight, "rule": cv.full.rule,
                            "cv_mean_summed_mse": np.asarray(cv.full.mean).tolist(),
                            "cv_fits_converged": np.asarray(cv.full.converged).tolist(),
+                           "nested": bool(cfg["regularization"]["nested"]),
                            "nested_weights": [float(w) for w in cv.nested_weights]},
         "cv_folds": len(folds),
         "cv_mse": {name: [np.asarray(x).tolist() for x in v] for name, v in cv_mse.items()},
@@ -559,17 +567,22 @@ def _write(out, robot, identified_robot, law, m, final, shown, is_heldout):
     lines = [f"# System identification of {robot.name} from {len(m['logs'])} log(s)", ""]
     lines += [f"Logs: {', '.join(m['logs'])}. {m['samples']['train_logged']} samples logged, "
               f"{m['samples']['train_fitted']} fitted in {m['cv_folds']} contiguous time blocks "
-              f"({', '.join(str(c) for c in m['samples']['fold_samples'])} samples), each filtered on its own.", ""]
+              f"({', '.join(str(c) for c in m['samples']['fold_samples'])} samples), each filtered on its own."
+              + (f" Rows repeating the previous row's state dropped (data.drop_repeated), per log: "
+                 f"{m['samples']['repeated_rows_dropped']}." if any(m["samples"]["repeated_rows_dropped"]) else ""), ""]
     lines += [f"Joint model: `{m['joint_model']}`. Prior: {m['prior']}.", ""]
     reg = m["regularization"]
     lines += [f"Regularisation toward the prior (log-det divergence of the pseudo-inertias): grid {reg['grid']}, "
               f"mean held-out summed MSE {[float(f'{x:.4g}') for x in reg['cv_mean_summed_mse']]}; chosen weight "
-              f"{reg['chosen']:g} ({reg['rule']}). Nested choices, per outer fold: {reg['nested_weights']}.", ""]
+              f"{reg['chosen']:g} (rule '{reg['rule']}')."
+              + (f" Nested choices, per outer fold: {reg['nested_weights']}." if reg["nested"] else ""), ""]
     lines += [f"Final fit: {final.convergence.sentence()}; physically consistent: {m['consistent']}.", ""]
+    choice = ("its weight chosen on those blocks only (nested cross-validation)" if reg["nested"] else
+              f"its weight the one chosen over all blocks (not nested: the held-out block took part in choosing it "
+              f"among {len(reg['grid'])})")
     lines += ["## Cross-validated held-out torque RMSE per joint [N m | N]", "",
               f"Each of the {m['cv_folds']} time blocks held out in turn: the identified and linear models are fitted "
-              "on the other blocks (the identified model's weight chosen on those blocks only); the other models are "
-              "used as they are.", ""]
+              f"on the other blocks, the identified model with {choice}; the other models are used as they are.", ""]
     lines += _table(joints + ["summed MSE", "change vs initial"],
                     [(name, list(np.sqrt(np.asarray(v))) + [m["cv_summed_mse"][name],
                                                             -m["cv_reduction_vs_initial"][name]])
@@ -595,7 +608,7 @@ def _write(out, robot, identified_robot, law, m, final, shown, is_heldout):
     (out / "joint_model.yaml").write_text(yaml.safe_dump(law, sort_keys=False))
     plot_convergence(out / "convergence.png", {"final fit": final.history})
     h, preds = shown
-    where = "held-out logs" if is_heldout else "last time block, held out (nested CV)"
+    where = "held-out logs" if is_heldout else "last time block, held out"
     plot_torques(out / "torque_prediction.png", h.t, h.tau, preds, title=f"torque prediction: {where}")
     plot_residuals(out / "residuals.png", h.t, h.tau, preds, title=f"residuals: {where}")
     plot_residual_spectra(out / "residual_spectrum.png", h.t, h.tau, preds, title=f"residual spectrum: {where}")
