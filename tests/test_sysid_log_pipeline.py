@@ -148,3 +148,49 @@ def test_real_log_keys_need_data_logs():
     with pytest.raises(ConfigError, match=r"data.heldout_block.log=3; expected an index 0..0"):
         validate({"initial_model": "planar2", "data": {"logs": ["y.csv"], "heldout_block":
                                                         {"log": 3, "start": 0.0, "stop": 1.0}}})
+
+
+def test_drop_repeated_states_drops_stale_rereads_and_counts_them():
+    from jaxarm.sysid.data import drop_repeated_states
+
+    t = np.arange(6) * 1e-3
+    q = np.array([[0.0], [0.1], [0.1], [0.2], [0.2], [0.3]])
+    qd = np.array([[1.0], [1.0], [1.0], [1.0], [0.9], [1.0]])   # row 4 repeats q but not qd: motion, kept
+    log = SysIdData(t=t, q=q, tau=np.zeros_like(q), qd=qd)
+    kept, dropped = drop_repeated_states(log)
+    assert dropped == 1 and kept.t.tolist() == [0.0, 1e-3, 3e-3, 4e-3, 5e-3]
+    kept, dropped = drop_repeated_states(SysIdData(t=t, q=q, tau=np.zeros_like(q)))  # no qd: positions decide
+    assert dropped == 2 and len(kept) == 4
+
+
+@pytest.mark.extended
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_real_log_pipeline_runs_from_a_config_on_another_arm_rate_and_supplied_derivatives(tmp_path):
+    """rrpr (4 joints, one prismatic) logged at 100 Hz with its own qd and qdd (derivatives supplied, so no
+    filter runs), one log cut into a training part and a held-out time block: the same pipeline, config only."""
+    robot = jaxarm.load_robot("rrpr")
+    truth = robot.replace(viscous=jnp.zeros(4), coulomb=jnp.zeros(4))
+    traj = fit_to_limits(truth, random_fourier(truth, 4, 6.0, seed=3), margin=0.1)
+    t = np.arange(0.0, 18.0, 0.01)
+    q, qd, qdd = (np.asarray(x) for x in evaluate(traj, jnp.asarray(t)))
+    tau = np.asarray(jax.vmap(jaxarm.inverse_dynamics, in_axes=(None, 0, 0, 0))(truth, q, qd, qdd))
+    spec = JointModel(offset=True, viscous=True, coulomb="tanh", coulomb_velocity=0.05)
+    offset = np.array([0.2, -0.3, 0.5, 0.01])
+    params = {"offset": jnp.asarray(offset), "fv": jnp.asarray([0.3, 0.2, 2.0, 0.01]),
+              "fc": jnp.asarray([0.5, 0.4, 3.0, 0.02])}
+    tau = tau + np.asarray(joint_torque(spec, params, jnp.asarray(qd)))
+    noise = 0.005 * np.sqrt(np.mean(tau**2, axis=0))
+    tau = tau + noise * np.random.default_rng(0).standard_normal(tau.shape)
+    path = save_log(tmp_path / "rrpr.csv", SysIdData(t=t, q=q, tau=tau, qd=qd, qdd=qdd))
+    config = {"initial_model": "rrpr", "output": str(tmp_path / "run"), "estimator": "wls",
+              "data": {"logs": [str(path)], "heldout_block": {"start": 12.0, "stop": 18.0}},
+              "joint_model": {"offset": True, "viscous": True, "coulomb": "tanh", "coulomb_velocity": 0.05},
+              "regularization": {"folds": 3, "grid": [1e-6, 1e-4]}, "fit": {"steps": 200}}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    assert main([str(tmp_path / "c.yaml"), "--no-progress"]) == 0
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["samples"]["train_logged"] == 1200 and m["samples"]["heldout_logged"] == 600
+    held = m["heldout_torque_rmse"]
+    assert np.all(np.asarray(held["identified"]) < 2.0 * noise), (held, noise)
+    _, fitted = from_dict(yaml.safe_load((tmp_path / "run" / "joint_model.yaml").read_text()))
+    np.testing.assert_allclose(np.asarray(fitted["offset"]), offset, atol=0.05)

@@ -80,6 +80,15 @@ from jaxarm.sysid.estimators import (
     log_cholesky_to_theta,
     theta_to_log_cholesky,
 )
+from jaxarm.sysid.estimators import (
+    CrossValidation,
+    RegularizedFit,
+    contiguous_blocks,
+    cross_validate,
+    fit_consistent_regularized,
+)
+from jaxarm.sysid import joint_models
+from jaxarm.sysid.joint_models import JointModel
 from jaxarm.sysid.report import relative_errors, torque_rmse
 from jaxarm.sysid.coverage import CoverageResult, standard_error_coverage
 
@@ -99,4 +108,6 @@ __all__ = [
     "log_cholesky_to_theta", "theta_to_log_cholesky", "SimulationErrorFit",
     "fit_simulation_error", "free_simulation", "relative_errors", "torque_rmse",
     "CoverageResult", "standard_error_coverage",
+    "joint_models", "JointModel", "RegularizedFit", "fit_consistent_regularized", "CrossValidation", "cross_validate",
+    "contiguous_blocks",
 ]

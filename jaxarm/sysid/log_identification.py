@@ -44,7 +44,10 @@ import yaml
 
 from jaxarm.sysid.config import ConfigError
 
-__all__ = ["identify"]
+__all__ = ["identify", "DEFAULT_GRID"]
+
+#: Regularisation weights tried when the config gives no ``regularization.grid``.
+DEFAULT_GRID = (1e-7, 1e-6, 1e-5, 1e-4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -433,7 +436,8 @@ def identify(cfg: dict, out: Path, progress: bool = True) -> dict:
     timings["cross_validation_and_final_fit"] = time.perf_counter() - t0
     weight, final = float(cv.full.chosen), cv.full.fit
 
-    # Cross-validated comparison: the nested fold predictions beside every compared model.
+    t0 = time.perf_counter()
+    # Cross-validated comparison: the fold predictions beside every compared model.
     stacked = [_stack(fold) for fold in folds]
     cv_mse = {"identified": cv.nested_mse}
     cv_mse["linear (WLS)" if weighted else "linear (OLS)"] = [
@@ -442,7 +446,8 @@ def identify(cfg: dict, out: Path, progress: bool = True) -> dict:
         for h in range(len(folds))]
     fold_preds = {}
     for model in compared:
-        fold_preds[model.name] = [_predict_compared(model, f) for f in stacked]
+        whole = _predict_compared(model, _stack(stacked))  # one compiled call for every fold
+        fold_preds[model.name] = np.split(whole, np.cumsum([len(f.t) for f in stacked])[:-1])
         cv_mse[model.name] = [_mse(p, f.tau) for p, f in zip(fold_preds[model.name], stacked)]
     counts = [len(f.t) for f in stacked]
     pooled = {name: np.average(np.stack(v), axis=0, weights=counts) for name, v in cv_mse.items()}
@@ -463,6 +468,7 @@ def identify(cfg: dict, out: Path, progress: bool = True) -> dict:
                     **{name: p[-1] for name, p in fold_preds.items()}})
 
     identified_robot, law = _to_models(problem, final)
+    timings["comparison"] = time.perf_counter() - t0
     metrics = _metrics(cfg, robot, spec, logs, heldout, folds, held_rows, cv, weight, final, linear, pooled,
                        cv_mse, counts, held, timings, prior_source, started)
     metrics["samples"]["repeated_rows_dropped"] = dropped
@@ -490,6 +496,9 @@ def _joint_spec(cfg, robot):
     if given is None:  # what the Robot itself holds: viscous + tanh Coulomb at its own v_c
         return jm.JointModel(offset=False, viscous=True, coulomb="tanh",
                              coulomb_velocity=float(robot.coulomb_velocity))
+    given = dict(given)
+    if given.get("coulomb_velocity", None) is None:  # absent or null: the initial model's own v_c
+        given["coulomb_velocity"] = float(robot.coulomb_velocity)
     try:
         return jm.JointModel(**given)
     except TypeError as err:
@@ -505,7 +514,9 @@ def _grid(cfg):
         return sorted(float(x) for x in reg["grid"])
     if reg["weight"] != "cv":
         return [float(reg["weight"])]
-    return [0.0, 1e-4, 1e-3, 1e-2, 1e-1]
+    # Weights of the summed divergence relative to the normalised residual. 0 is left out: there the
+    # links the data cannot see creep along the physical boundary and the fit need not converge.
+    return list(DEFAULT_GRID)
 
 
 def _metrics(cfg, robot, spec, logs, heldout, folds, held_rows, cv, weight, final, linear, pooled, cv_mse,
@@ -547,6 +558,7 @@ def _metrics(cfg, robot, spec, logs, heldout, folds, held_rows, cv, weight, fina
     if held is not None:
         h, preds = held
         m["heldout_torque_rmse"] = {name: np.sqrt(_mse(p, h.tau)).tolist() for name, p in preds.items()}
+    m["identification_time_s"] = float(sum(v for k, v in timings.items() if k != "comparison"))
     m["wall_time_s"] = time.perf_counter() - started
     return m
 
@@ -597,7 +609,8 @@ def _write(out, robot, identified_robot, law, m, final, shown, is_heldout):
               f"{m['estimator'].upper()} on the base regressor with the joint model's linear columns: "
               f"{le['parameters']} parameters; negative armature/friction: {', '.join(le['negative']) or 'none'}.", ""]
     t = m["timings_s"]
-    lines += [f"Wall time: {m['wall_time_s']:.1f} s (" + ", ".join(f"{k} {v:.1f} s" for k, v in t.items()) + ").", ""]
+    lines += [f"Identification: {m['identification_time_s']:.1f} s; with the comparisons {m['wall_time_s']:.1f} s ("
+              + ", ".join(f"{k} {v:.1f} s" for k, v in t.items()) + ").", ""]
     (out / "report.md").write_text("\n".join(lines))
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
     with warnings.catch_warnings():
