@@ -583,8 +583,8 @@ def translate(closed_jaxpr, batched=None) -> tuple[str, list, list]:
 
 
 # ---- building and loading -----------------------------------------------------------------------------------------
-# -O2: a 7-DOF float32 step builds in 2.4 s (1.6 s at -O1) and runs ~10 % faster than at -O1
-# (2026-12-18, gcc 12); the library is built once per program and cached.
+# -O2: a few seconds more to build than -O1 for a step that runs faster; the library is built
+# once per program and cached (docs/simulator.md, "Latency", has the figures).
 _FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-fno-math-errno")
 
 

@@ -1,6 +1,6 @@
 """Print the seed derivation's tables numerically for any robot: H_i^0, J_i, D, C, g, tau.
 
-The seed (``../shared/seed/rrpr-arm-derivation.md``) derives its arm in five steps; this
+The seed derivation (``rrpr-arm-derivation.md``, audited in ``docs/seed.md``) derives its arm in five steps; this
 command evaluates each step's result with jaxarm at one ``(q, qd, qdd)`` so the printed
 symbolic forms can be checked by hand (docs/seed.md)::
 

@@ -21,9 +21,8 @@ What that gives:
   lower) up to ``q_upper``;
 * only the upper side unbounded: up to ``du``, or ``MIN_WIDTH`` above a lower limit beyond it.
 
-Until 2026-12-16 the three former copies took ``max`` in the lower-side rule, which gave a revolute
-joint unbounded on both sides ``[pi - 1, pi]`` (every joint of ``rrpr_seed``) and a finite
-``q_upper`` below ``dl`` an empty range.
+The lower-side rule takes ``min``: with ``max`` a revolute joint unbounded on both sides would get
+``[pi - 1, pi]`` and a finite ``q_upper`` below ``dl`` an empty range.
 """
 
 from __future__ import annotations

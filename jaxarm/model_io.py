@@ -668,8 +668,8 @@ def _mass_matrices_impl(robot: Robot, qs: jax.Array) -> jax.Array:
     return jax.vmap(mass_matrix, in_axes=(None, 0))(robot, qs)
 
 
-# A one-off evaluation at load time, compiled for compile speed (0.6 s instead of 2.0 s for rrpr,
-# 2026-12-17), once per robot structure and process.
+# A one-off evaluation at load time, compiled for compile speed rather than run speed, once per
+# robot structure and process.
 _mass_matrices = jax.jit(_mass_matrices_impl, compiler_options=ONE_OFF)
 
 

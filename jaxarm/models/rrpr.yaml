@@ -15,7 +15,7 @@
 #  * stroke limits on the prismatic joint, position/velocity/effort limits, armature and friction;
 #  * gravity along -z0 (a floor-mounted arm; the seed's -x0 is a wall mount). Numbers chosen here.
 name: rrpr
-source: "DH table: ../shared/seed/rrpr-arm-derivation.md; inertial parameters: solid cylinders, values chosen for jaxarm (docs/models.md)"
+source: "DH table: the seed derivation rrpr-arm-derivation.md (audited in docs/seed.md); inertial parameters: solid cylinders, values chosen for jaxarm (docs/models.md)"
 convention: standard
 gravity: [0.0, 0.0, -9.81]
 coulomb_velocity: 0.01

@@ -1,4 +1,4 @@
-# The 4-DOF RRPR arm exactly as ../shared/seed/rrpr-arm-derivation.md models it
+# The 4-DOF RRPR arm exactly as the seed derivation (rrpr-arm-derivation.md, audited in docs/seed.md) models it
 # (DH table of the ECE893 lecture notes; link models of its Step 3; potential P = m g x of its Step 5).
 # Purpose: reproduce the seed's derivation. Not for simulation -- joint 4 moves no inertia, so D(q)
 # is singular for every q (see docs/seed.md); the model loads with a warning and forward dynamics refuse it.
@@ -11,7 +11,7 @@
 #   COM at the midpoint of o2-o3, i.e. -q3/2 along y3 (= z2) in frame 3;
 #   I3x = I3y = m3 (3 r3^2 + q3^2) / 12, I3z = m3 r3^2 / 2, on frame-3 axes exactly as the seed writes them.
 name: rrpr_seed
-source: "../shared/seed/rrpr-arm-derivation.md (DH table from ECE893 lecture notes; Spong's Robotica); masses/radii illustrative"
+source: "the seed derivation rrpr-arm-derivation.md (DH table from ECE893 lecture notes; Spong's Robotica); masses/radii illustrative"
 convention: standard
 gravity: [-9.81, 0.0, 0.0]     # P = m g x  =>  gravity along -x0
 links:

@@ -9,7 +9,7 @@
 #     UR publishes no inertia tensors for the UR5e (the page says "the inertia matrix values for UR3e
 #     and UR5e are negligible due to their smaller size").
 #   * Inertias: ROS-Industrial / Universal Robots' ROS 2 description,
-#     github.com/UniversalRobots/Universal_Robots_ROS2_Description (commit 2221ec0, 2024-10-14),
+#     github.com/UniversalRobots/Universal_Robots_ROS2_Description (commit 2221ec0 of 14 October 2024),
 #     config/ur5e/physical_parameters.yaml, blocks inertia_parameters.tensor (diagonal tensors,
 #     "generated using cylinder approximation") and inertia_parameters.rotation (the rpy of each
 #     tensor's axes in its URDF link frame), used by urdf/ur_macro.xacro as

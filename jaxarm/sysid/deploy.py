@@ -889,7 +889,7 @@ def pool_transfer_gaps(results: list[dict]) -> dict:
         entry = {}
         keys = [("success_change", "transfer", "success_change"), ("distance_change_mean_m", "transfer",
                                                                    "distance_change_mean_m")]
-        if tight:  # loops since 2026-12-17 also carry the change in success within reach.tight_threshold
+        if tight:  # newer loops also carry the change in success within reach.tight_threshold
             keys.append(("success_change_tight", "transfer_tight", "success_change"))
         for label, section, key in keys:
             values = np.array([p[section][key] for p in policies], dtype=float)
