@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import weakref
 
 import jax
 import jax.numpy as jnp
@@ -130,10 +131,37 @@ def _check_dynamics(caller, dynamics, structure):
 
 
 def _structure_for(robot, structure, caller, robot_axis=None):
+    """The structure the fast route folds: ``structure`` if given (checked); else, for a concrete robot
+    (called from Python, or closed over by the caller's jit), the robot's own structure -- the one a
+    ``jaxarm.Simulator`` built for it folds, so both reach the same program --; for a traced robot
+    nothing (``RobotStructure.generic``)."""
     if structure is None:
+        if robot_axis is None and not _any_tracer(robot):
+            return _own_structure(robot)
         return RobotStructure.generic(robot, robot_axis=robot_axis)
     structure.check(robot, caller, robot_axis=robot_axis)
     return structure
+
+
+_OWN_STRUCTURES = {}  # id(robot) -> (weak reference to the robot, its RobotStructure): recorded once per robot
+
+
+def _own_structure(robot):
+    cached = _OWN_STRUCTURES.get(id(robot))
+    if cached is not None and cached[0]() is robot:
+        return cached[1]
+    structure = RobotStructure.of(robot)
+    try:
+        if len(_OWN_STRUCTURES) >= 64:
+            _OWN_STRUCTURES.clear()
+        _OWN_STRUCTURES[id(robot)] = (weakref.ref(robot), structure)
+    except TypeError:  # not weakly referenceable: not cached
+        pass
+    return structure
+
+
+def _any_tracer(*trees) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
 
 
 def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ratio):
@@ -234,16 +262,28 @@ def accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ra
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
 def joint_inertia_and_gravity(structure, robot, q):
     """((n,) diag D(q), (n,) g(q)) of one arm by the row path with ``structure`` folded (the PD action
-    mode's two terms, from one pass of the kinematics); derivatives from the reference path, as for
-    ``accel_rows`` (tested against it)."""
+    mode's two terms, from one pass of the kinematics). Derivatives from the row path too, each term
+    by an O(n) pass: ``D_jj = 2 T(q, e_j)`` (vmapped over j) and ``g = tau_id(q, 0, 0)``; a telescoping
+    link straight through the rows (tested against the reference)."""
     return _fast.joint_inertia_and_gravity(structure.view(robot), q)
 
 
 @joint_inertia_and_gravity.defjvp
 def _joint_inertia_and_gravity_jvp(structure, primals, tangents):
-    reference = lambda r, q: (jnp.diagonal(mass_matrix(r, q)), gravity_vector(r, q))
-    _, tangent = jax.jvp(reference, primals, tangents)
-    return joint_inertia_and_gravity(structure, *primals), tangent
+    robot, q = primals
+    primal = joint_inertia_and_gravity(structure, robot, q)
+    if any(structure.telescoping or ()):
+        _, tangent = jax.jvp(lambda r, q_: _fast.joint_inertia_and_gravity(structure.view(r), q_), primals, tangents)
+        return primal, tangent
+    n = structure.dof
+    rows = lambda x: tuple(x[j] for j in range(n))
+    eye = jnp.eye(n, dtype=q.dtype)
+    diagonal = lambda r, q_: jax.vmap(lambda e: 2.0 * _fast.kinetic_energy_rows(structure.view(r), rows(q_), rows(e)))(eye)
+    zeros = tuple(jnp.zeros_like(q[0]) for _ in range(n))
+    gravity = lambda r, q_: jnp.stack([jnp.asarray(x, q.dtype) for x in
+                                       _fast.inverse_dynamics_rows(structure.view(r), rows(q_), zeros, zeros)])
+    _, tangent = jax.jvp(lambda r, q_: (diagonal(r, q_), gravity(r, q_)), primals, tangents)
+    return primal, tangent
 
 
 def step_rows(structure, robot, qs, vs, t, diverged, taus, dt, limit_frequency, limit_damping_ratio, integrator,
@@ -352,13 +392,14 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
                     keep_trajectory: bool = True, integrator: str = "semi_implicit_euler", substeps: int = 1,
                     limit_frequency: float = DEFAULT_LIMIT_FREQUENCY,
                     limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO, dynamics: str = "fast"):
-    """A batch of arms stepped open loop: ``jaxarm.Simulator`` with nothing specialised.
+    """A batch of arms stepped open loop: the program of a ``jaxarm.Simulator`` built for the robot.
 
-    Equals ``jax.vmap(rollout, in_axes=(robot_axis, 0, 1))`` (tested). It is the fast row path
-    (``dynamics="fast"``) with every robot value read at call time (``RobotStructure.generic``):
-    nothing about the robot is folded into the program, so it is correct for any robot of the same
-    joint types and convention, and slower than a ``jaxarm.Simulator`` built for the robot's
-    structure (which folds its zeros; ``docs/simulator.md`` gives both speeds). The same program
+    Equals ``jax.vmap(rollout, in_axes=(robot_axis, 0, 1))`` and ``Simulator(robot).rollout`` (tested).
+    A concrete robot (one parameter set, called from Python or closed over by your jit) runs the
+    program of ``jaxarm.Simulator(robot)``: its structure folded (``jaxarm.structure``), the simulator
+    kept for the robot object, so a second call compiles nothing. A traced robot (an argument of your
+    jit or grad) or per-arm robots (``robot_axis=0``) run the fast row path with every value read at
+    call time (``RobotStructure.generic``). The same program
     runs at top level (jitted with the simulator's compiler options) and inside your ``jit``,
     ``grad`` or ``vmap`` (inlined into your program, compiled with your options; see
     ``Simulator.jit``). ``dynamics="reference"`` runs ``vmap(rollout)`` of the reference dynamics.
@@ -383,11 +424,28 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
         raise ValueError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
     warn_if_limits_unstable("batched_rollout", robot, integrator, dt, substeps, limit_frequency,
                             limit_damping_ratio)
-    simulator = Simulator(robot, integrator=integrator, substeps=substeps, limit_frequency=limit_frequency,
-                          limit_damping_ratio=limit_damping_ratio, specialise=False, dynamics=dynamics,
-                          _caller="batched_rollout", _robot_axis=robot_axis)
+    options = dict(integrator=integrator, substeps=substeps, limit_frequency=limit_frequency,
+                   limit_damping_ratio=limit_damping_ratio, dynamics=dynamics)
+    if dynamics == "fast" and robot_axis is None and not _any_tracer(robot):
+        key = (id(robot), tuple(sorted(options.items())))
+        cached = _BATCHED_SIMULATORS.get(key)
+        if cached is not None and cached[0]() is robot:
+            simulator = cached[1]
+        else:
+            simulator = Simulator(robot, **options, _caller="batched_rollout")
+            try:
+                if len(_BATCHED_SIMULATORS) >= 64:
+                    _BATCHED_SIMULATORS.clear()
+                _BATCHED_SIMULATORS[key] = (weakref.ref(robot), simulator)
+            except TypeError:
+                pass
+    else:
+        simulator = Simulator(robot, **options, specialise=False, _caller="batched_rollout", _robot_axis=robot_axis)
     return simulator.rollout(robot, states, taus, dt=dt, robot_axis=robot_axis, keep_trajectory=keep_trajectory,
                              _caller="batched_rollout")
+
+
+_BATCHED_SIMULATORS = {}  # (id(robot), options) -> (weak reference to the robot, its Simulator)
 
 
 def rollout_closed_loop(robot: Robot, state: SimState, controller, references, params, dt: float, *,

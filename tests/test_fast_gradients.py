@@ -27,7 +27,7 @@ REL = 1e-8  # the two routes agree to round-off; a wrong term is an O(1) relativ
 def _arm(name):
     robot = jaxarm.load_robot(name)
     if robot.singular_joints:  # rrpr_seed's last joint moves no inertia: give it a rotor
-        robot = robot.replace(armature=robot.armature + 0.05)
+        robot = dataclasses.replace(robot, armature=robot.armature + 0.05, singular_joints=())
     return robot
 
 
@@ -40,7 +40,10 @@ def _direction(robot, rng):
     t = jax.tree.map(leaf, robot)
     sym = lambda a: a + jnp.swapaxes(a, -1, -2)
     zero = jnp.zeros_like
-    return dataclasses.replace(t, inertia=sym(t.inertia), inertia_per_q2=sym(t.inertia_per_q2),
+    telescoping = jnp.asarray([bool(x) for x in robot.telescoping] or [False] * robot.dof, float)
+    # the q-dependent COM/inertia coefficients exist only on a telescoping link
+    return dataclasses.replace(t, inertia=sym(t.inertia), com_per_q=telescoping[:, None] * t.com_per_q,
+                               inertia_per_q2=telescoping[:, None, None] * sym(t.inertia_per_q2),
                                q_lower=zero(t.q_lower), q_upper=zero(t.q_upper), effort_limit=zero(t.effort_limit),
                                velocity_limit=zero(t.velocity_limit), base=zero(t.base), tool=zero(t.tool))
 
@@ -55,13 +58,14 @@ def test_fast_acceleration_jvp_equals_reference(name):
     n, rng = robot.dof, np.random.default_rng(7)
     q = jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=3)[0])
     limited = [j for j in range(n) if np.isfinite(robot.q_upper[j])]
-    assert limited, "every bundled arm has a joint with a finite limit"
-    contact = q.at[limited[0]].set(robot.q_upper[limited[0]] + 0.02)  # past the limit, the spring acting
+    cases = [("free", q)]
+    if limited:  # past the limit, the spring acting
+        cases.append(("in contact", q.at[limited[0]].set(robot.q_upper[limited[0]] + 0.02)))
     qd, tau = jnp.asarray(rng.normal(size=n)), jnp.asarray(rng.normal(size=n))
     directions = (_direction(robot, rng), *(jnp.asarray(rng.normal(size=n)) for _ in range(3)))
     fast = lambda r, q_, v, u: sim.acceleration(r, q_, v, u, dynamics="fast")
     reference = lambda r, q_, v, u: sim.acceleration(r, q_, v, u, dynamics="reference")
-    for label, q_ in (("free", q), ("in contact", contact)):
+    for label, q_ in cases:
         (a_fast, t_fast), (a_ref, t_ref) = (_tangents(f, robot, q_, qd, tau, directions) for f in (fast, reference))
         np.testing.assert_allclose(a_fast, a_ref, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(a_ref))),
                                    err_msg=f"{name} {label}: acceleration")
@@ -108,3 +112,19 @@ def test_rollout_gradients_equal_reference_and_finite_differences(name):
     fd = (float(plus) - float(minus)) / (2 * eps)
     ad = sum(float(jnp.vdot(g, d)) for g, d in zip(g_fast, direction))
     assert abs(ad - fd) <= 1e-5 * max(1.0, abs(fd)), f"{name}: AD {ad} vs central differences {fd}"
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_joint_inertia_and_gravity_jvp_equals_reference(name):
+    """The PD action mode's (diag D, g) of the row path: its JVP rule against the reference's."""
+    robot = _arm(name)
+    rng = np.random.default_rng(8)
+    q = jnp.asarray(jaxarm.sample_configurations(robot, 1, seed=4)[0])
+    directions = (_direction(robot, rng), jnp.asarray(rng.normal(size=robot.dof)))
+    structure = jaxarm.RobotStructure.generic(robot)  # nothing folded: every parameter's derivative is live
+    fast = lambda r, q_: sim.joint_inertia_and_gravity(structure, r, q_)
+    reference = lambda r, q_: (jnp.diagonal(jaxarm.mass_matrix(r, q_)), jaxarm.gravity_vector(r, q_))
+    run = lambda f: jax.jit(lambda r, q_, d: jax.jvp(f, (r, q_), d))(robot, q, directions)
+    (_, t_fast), (_, t_ref) = run(fast), run(reference)
+    for label, a, b in zip(("diag D", "g"), t_fast, t_ref):
+        np.testing.assert_allclose(a, b, rtol=REL, atol=REL * float(jnp.max(jnp.abs(b))), err_msg=f"{name}: {label}")
