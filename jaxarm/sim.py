@@ -306,8 +306,10 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
     Args:
         robot: the model (traced; batch it with vmap for per-arm parameters).
         state: the arm's state.
-        tau: (n,) commanded joint efforts [N m | N].
-        dt: step length [s]; ``substeps`` integrator steps of ``dt / substeps`` are taken.
+        tau: (n,) commanded joint efforts [N m | N]; lists and integer arrays are converted to the
+            robot's float dtype (as are ``state.q``/``state.qd``), float16 is refused (``ValueError``).
+        dt: step length [s]; ``substeps`` integrator steps of ``dt / substeps`` are taken. A concrete dt
+            that is not finite and > 0 raises ``ValueError`` naming it; a traced one is not checked.
         integrator: one of ``INTEGRATORS`` (static).
         substeps: integrator steps per call (static).
         dynamics: ``"reference"`` (default) or ``"fast"``; see ``acceleration``.
@@ -317,6 +319,9 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
 
     Returns:
         The next state; ``diverged`` is set (and the last finite state kept) if it became non-finite.
+        NaN or infinite inputs (state, efforts, parameters, a traced dt) are not raised inside traced
+        code: they make the step non-finite, so the arm keeps its last finite state and is flagged
+        (sticky), and the rest of a batch runs on.
     """
     check_options("step", integrator, substeps)
     check_dt("step", dt)

@@ -24,8 +24,11 @@ Called at top level, the simulator runs under its own ``jax.jit`` with ``FAST_MA
 options. Inside your ``jax.jit``/``grad``/``vmap`` it is inlined into your program (JAX allows
 compiler options only on the outermost jit), so the same program is compiled with your options;
 jit your function with ``sim.jit(fn)`` to give it the simulator's options (docs/simulator.md
-measures both). Gradients come from the reference dynamics (the custom JVP of
-``jaxarm.sim.accel_rows``), tested against finite differences.
+measures both). Gradients come from the fast route itself (the JVP rule of ``jaxarm.sim._accel_rows``:
+``d qdd = D^-1 (d rhs - d tau_id)`` over the maximal-coordinates inverse dynamics), each step of the
+scan checkpointed under reverse mode; tested against the reference route and finite differences.
+Entries the structure folds are constants of the program, so their derivatives are zero: build the
+simulator with ``exclude=(...)`` or ``specialise=False`` to differentiate them.
 """
 
 from __future__ import annotations
@@ -55,7 +58,8 @@ class Simulator:
     Args:
         robot: a concrete robot whose structure is recorded (its values are *not* kept: pass a robot
             to every call).
-        dt: default step length [s] (each call may pass its own; traced either way).
+        dt: default step length [s] (each call may pass its own; traced either way). A concrete dt that
+            is not finite and > 0 raises ``ValueError`` naming it (here and at each call).
         integrator: ``"semi_implicit_euler"`` or ``"rk4"``; substeps: integrator steps per ``dt``.
         limit_frequency, limit_damping_ratio: the joint-limit spring-damper (``jaxarm.physics``).
         specialise: ``False`` folds nothing (``RobotStructure.generic``; what ``batched_rollout`` runs).
