@@ -69,6 +69,8 @@ def main(argv=None) -> int:
         print(f"panda_real_log: no Panda log in {data} (exciting_traj_time.txt missing)", file=sys.stderr)
         return 2
     config = _with_data_folder(yaml.safe_load(Path(args.config).read_text()), data.resolve())
+    # The page's figures are nested: no held-out block takes part in choosing its own weight.
+    config.setdefault("regularization", {})["nested"] = True
     tmp = Path(args.output) / "config.yaml"
     tmp.parent.mkdir(parents=True, exist_ok=True)
     tmp.write_text(yaml.safe_dump(config, sort_keys=False))
@@ -121,8 +123,10 @@ def main(argv=None) -> int:
         f"physically consistent: {metrics['consistent']}. The linear (WLS) estimate has negative "
         f"armature/friction entries: {', '.join(metrics['linear_estimate']['negative']) or 'none'}.",
         "",
-        f"Wall time: {wall:.0f} s on this machine ({os.cpu_count()} cores; load average {load_before[0]:.1f} before, "
-        f"{load_after[0]:.1f} after); stages: "
+        f"**Identification: {metrics['identification_time_s']:.0f} s** (reading, filtering, regressor, linear "
+        f"estimate, cross-validation over the grid and the final fit; what `jaxarm-sysid` needs without "
+        f"`nested`); {wall:.0f} s in all with the nested cross-validation and the comparisons, on this machine "
+        f"({os.cpu_count()} cores; load average {load_before[0]:.1f} before, {load_after[0]:.1f} after). Stages: "
         + ", ".join(f"{k} {v:.1f} s" for k, v in metrics["timings_s"].items()) + ".",
         "",
         "![torques](sysid-panda-log/torque_prediction.png)",

@@ -348,6 +348,7 @@ class _CrossValidation:
     full: object                 # estimators.crossval.CrossValidation over all K folds (the final model's weight)
     nested_weights: list         # per outer fold, the weight chosen on the other folds only
     nested_mse: list             # per outer fold, (n,) held-out MSE of the fit with that weight
+    seconds: tuple = (0.0, 0.0)  # wall time of the cross-validation with the final fit, and of the nested part
 
 
 def _cross_validate(problem, folds, grid, rule, nested, on_fold) -> _CrossValidation:
@@ -368,8 +369,10 @@ def _cross_validate(problem, folds, grid, rule, nested, on_fold) -> _CrossValida
         chosen_blocks, problem.robot.dof, problem.prior_theta, grid, joint_model=problem.spec,
         prior_joint=problem.joint_prior, weights=problem.joint_weights, steps=problem.steps, rule=rule,
         refit=refit)
+    started = time.perf_counter()
     full = run(blocks, True)
     on_fold()
+    full_s = time.perf_counter() - started
     weights = []
     for h in range(K):
         others = [b for k, b in enumerate(blocks) if k != h]
@@ -378,7 +381,8 @@ def _cross_validate(problem, folds, grid, rule, nested, on_fold) -> _CrossValida
         on_fold()
     rows = [int(np.flatnonzero(np.isclose(full.grid, w))[0]) for w in weights]
     return _CrossValidation(full=full, nested_weights=weights,
-                            nested_mse=[full.mse[g, h] for h, g in enumerate(rows)])
+                            nested_mse=[full.mse[g, h] for h, g in enumerate(rows)],
+                            seconds=(full_s, time.perf_counter() - started - full_s))
 
 
 # ---------------------------------------------------------------- the pipeline
@@ -433,7 +437,9 @@ def identify(cfg: dict, out: Path, progress: bool = True) -> dict:
     t0 = time.perf_counter()
     cv = _cross_validate(problem, folds, grid, cfg["regularization"]["rule"], nested, on_fold=lambda: bar.update(1))
     bar.close()
-    timings["cross_validation_and_final_fit"] = time.perf_counter() - t0
+    timings["cross_validation_and_final_fit"], nested_s = cv.seconds
+    if nested:
+        timings["nested_cross_validation"] = nested_s
     weight, final = float(cv.full.chosen), cv.full.fit
 
     t0 = time.perf_counter()
@@ -558,7 +564,8 @@ def _metrics(cfg, robot, spec, logs, heldout, folds, held_rows, cv, weight, fina
     if held is not None:
         h, preds = held
         m["heldout_torque_rmse"] = {name: np.sqrt(_mse(p, h.tau)).tolist() for name, p in preds.items()}
-    m["identification_time_s"] = float(sum(v for k, v in timings.items() if k != "comparison"))
+    m["identification_time_s"] = float(sum(v for k, v in timings.items()
+                                           if k not in ("comparison", "nested_cross_validation")))
     m["wall_time_s"] = time.perf_counter() - started
     return m
 
@@ -609,7 +616,7 @@ def _write(out, robot, identified_robot, law, m, final, shown, is_heldout):
               f"{m['estimator'].upper()} on the base regressor with the joint model's linear columns: "
               f"{le['parameters']} parameters; negative armature/friction: {', '.join(le['negative']) or 'none'}.", ""]
     t = m["timings_s"]
-    lines += [f"Identification: {m['identification_time_s']:.1f} s; with the comparisons {m['wall_time_s']:.1f} s ("
+    lines += [f"Identification: {m['identification_time_s']:.1f} s; with the evaluation {m['wall_time_s']:.1f} s ("
               + ", ".join(f"{k} {v:.1f} s" for k, v in t.items()) + ").", ""]
     (out / "report.md").write_text("\n".join(lines))
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
