@@ -5,8 +5,9 @@ over the maximal-coordinates inverse dynamics) is checked against ``jax.jvp`` of
 acceleration (Christoffel route, ``cho_solve``: an independent formula) along random physical
 directions in the state, the efforts and every parameter the dynamics read, with a joint in
 joint-limit contact and without; and gradients through a ``Simulator`` rollout against the
-reference simulator's and central differences. Every bundled arm; rrpr by default, the others
-``-m extended``.
+reference simulator's and central differences. Every bundled arm; the JVP rules on rrpr by default,
+the rest ``-m extended`` (``tests/test_simulator.py`` checks a rollout gradient against central
+differences by default).
 """
 
 import dataclasses
@@ -82,7 +83,7 @@ def _rollout_case(robot, steps=30, batch=2):
     return robot, sim.init_state(robot, q0, qd0), taus * 1.02
 
 
-@pytest.mark.parametrize("name", ARMS)
+@pytest.mark.parametrize("name", tiered(jaxarm.list_robots(), ()))  # all extended: the reference gradient compiles slowly
 def test_rollout_gradients_equal_reference_and_finite_differences(name):
     """d loss / d (q0, masses, efforts) through ``Simulator.rollout``: the fast route (structure folded,
     each step checkpointed) against the reference simulator (1e-6 relative) and central differences."""
