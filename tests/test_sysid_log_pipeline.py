@@ -194,3 +194,17 @@ def test_real_log_pipeline_runs_from_a_config_on_another_arm_rate_and_supplied_d
     assert np.all(np.asarray(held["identified"]) < 2.0 * noise), (held, noise)
     _, fitted = from_dict(yaml.safe_load((tmp_path / "run" / "joint_model.yaml").read_text()))
     np.testing.assert_allclose(np.asarray(fitted["offset"]), offset, atol=0.05)
+
+
+def test_a_log_with_fewer_rows_than_parameters_is_refused_by_name(tmp_path, capsys):
+    """A log too short to determine the parameters gets an error naming the counts, not estimates of any size."""
+    truth = _truth()
+    log = _log(truth, 1, 8.0, np.random.default_rng(1))
+    short = SysIdData(t=log.t[:5], q=log.q[:5], tau=log.tau[:5], qd=log.qd[:5], qdd=np.zeros_like(log.q[:5]))
+    path = save_log(tmp_path / "short.csv", short)
+    config = {"initial_model": "planar2", "output": str(tmp_path / "run"), "estimator": "ols",
+              "data": {"path": str(path)}, "fit": {"steps": 5}, "free_simulation": {"enabled": False}}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    assert main([str(tmp_path / "c.yaml"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "5 sample(s) (x 2 joint(s) = 10 regressor rows) for" in err and "identifiable parameters" in err, err

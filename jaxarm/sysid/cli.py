@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from jaxarm.sysid.config import LEAST_SQUARES, ConfigError, validate
+from jaxarm.sysid.config import LEAST_SQUARES, ConfigError, check_enough_rows, validate
 
 __all__ = ["main", "run", "load_config", "ConfigError"]
 
@@ -263,6 +263,7 @@ def _linear(cfg, models, data, out, report, progress):
     W = np.asarray(stacked_regressor(true, train_p.q, train_p.qd, train_p.qdd))
     y = train_p.tau.reshape(-1)
     bp = base_parameters(true, W)
+    check_enough_rows("training log", len(train_p), dof, bp.count)
     Wb = np.asarray(bp.base_regressor(W))
     ls = est.least_squares(Wb, y, dof, weighted=estimator in ("wls", "iv"))
     ls_name = "WLS" if ls.weighted else "OLS"

@@ -25,7 +25,7 @@ import sys
 from jaxarm import errors as _errors
 from jaxarm.errors import short_repr
 
-__all__ = ["ConfigError", "validate", "ESTIMATORS", "LEAST_SQUARES", "SOLVERS"]
+__all__ = ["ConfigError", "validate", "check_enough_rows", "ESTIMATORS", "LEAST_SQUARES", "SOLVERS"]
 
 ESTIMATORS = ("ols", "wls", "iv", "simulation_error")
 LEAST_SQUARES = ("ols", "wls", "iv")          # followed by the consistent fit
@@ -330,3 +330,13 @@ def _check_logs(cfg):
         if not isinstance(entry, dict) or "robot" not in entry or set(entry) - {"name", "robot", "joint_model"}:
             raise ConfigError(f"compare[{k}]={short_repr(entry)}; expected a model name/path or a mapping with "
                               "'robot' (name or path) and optional 'name', 'joint_model' (a mapping or a YAML path)")
+
+
+def check_enough_rows(what, samples, dof, parameters):
+    """Refuse a fit with no more samples than identifiable parameters. Each sample gives ``dof``
+    rows, but of one instant: with fewer samples than parameters least squares fits the noise
+    (estimates of any size, standard errors from a handful of residual degrees of freedom)."""
+    if samples <= parameters:
+        raise ConfigError(f"{what}: {samples} sample(s) (x {dof} joint(s) = {samples * dof} regressor rows) for "
+                          f"{parameters} identifiable parameters; a fit needs more samples than parameters "
+                          "(a longer log, less decimation, or a shorter filter window)")

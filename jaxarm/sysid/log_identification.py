@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from jaxarm.sysid.config import ConfigError
+from jaxarm.sysid.config import ConfigError, check_enough_rows
 
 __all__ = ["identify", "DEFAULT_GRID"]
 
@@ -304,6 +304,7 @@ def _linear_estimate(problem, rows: _Rows, weighted: bool) -> _Linear:
     columns = np.arange(11 * n)  # links and armature; friction comes from the joint model
     bp = base_parameters(problem.robot, rows.W, columns=columns)
     A = _linear_design(problem, bp, rows)
+    check_enough_rows("data.logs (the training folds)", len(rows.t), n, A.shape[1])
     result = least_squares(A, rows.tau.reshape(-1), n, weighted=weighted)
     names = list(bp.labels) + jm.parameter_labels(problem.spec, n)[: A.shape[1] - len(bp.labels)]
     negative = [name for name, value in zip(names, result.theta)
