@@ -96,11 +96,12 @@ def _uniform(t, x):
     return grid, np.stack([np.interp(grid, t, x[:, j]) for j in range(x.shape[1])], axis=1), step
 
 
-def residual_spectrum(t, residual, segment: float = 2.0):
+def residual_spectrum(t, residual, segment: float | None = None):
     """Welch power spectral density of torque residuals, per joint.
 
     Uneven sample times are first interpolated linearly onto a uniform grid at the median step
-    (Welch needs one); ``segment`` is the Welch segment length [s] (Hann window, half overlap).
+    (Welch needs one); ``segment`` is the Welch segment length [s] (Hann window, half overlap;
+    default a third of the record, so that slow excitations are resolved).
 
     Args:
         t: (N,) times [s]; residual: (N, n) predicted minus measured effort [N m | N].
@@ -110,7 +111,8 @@ def residual_spectrum(t, residual, segment: float = 2.0):
     """
     from scipy.signal import welch
 
-    _, values, step = _uniform(t, residual)
+    grid, values, step = _uniform(t, residual)
+    segment = (grid[-1] - grid[0]) / 3.0 if segment is None else segment
     per_segment = max(8, min(values.shape[0], int(round(segment / step))))
     freq, psd = welch(values, fs=1.0 / step, nperseg=per_segment, axis=0, detrend="constant")
     return freq, psd
