@@ -4,6 +4,14 @@ The public API, in the order data flows: model -> kinematics -> Lagrangian -> dy
 """
 
 from jaxarm.robot import Robot, RobotSpecError, SingularMassMatrixError
+from jaxarm.errors import (
+    ArgumentError,
+    CheckpointError,
+    ConfigError,
+    JaxarmError,
+    LogFormatError,
+    UntrustedCacheError,
+)
 from jaxarm.model_io import (
     PhysicalConsistencyWarning,
     SingularMassMatrixWarning,
@@ -51,15 +59,16 @@ from jaxarm.sim import (
 from jaxarm.simulator import RobotStructure, Simulator, StructureMismatchError
 from jaxarm.stepper import Stepper
 from jaxarm.mjcf import to_mjcf
-from jaxarm.urdf import LockedJointWarning, load_urdf, urdf_to_dict
+from jaxarm.urdf import LockedJointWarning, URDFSpecWarning, load_urdf, urdf_to_dict
 from jaxarm.sharding import batch_mesh, shard_batch, sharded_rollout
 from jaxarm import controllers
 
 __all__ = [
     "Robot", "RobotSpecError", "SingularMassMatrixError",
+    "JaxarmError", "ArgumentError", "CheckpointError", "ConfigError", "LogFormatError", "UntrustedCacheError",
     "PhysicalConsistencyWarning", "SingularMassMatrixWarning",
     "list_robots", "load_robot", "robot_from_dict", "robot_to_dict", "sample_configurations",
-    "load_urdf", "urdf_to_dict", "LockedJointWarning",
+    "load_urdf", "urdf_to_dict", "LockedJointWarning", "URDFSpecWarning",
     "forward_kinematics", "joint_placements", "link_transform", "end_effector_pose", "end_effector_position",
     "com_positions", "geometric_jacobian", "to_world",
     "kinetic_energy", "potential_energy", "lagrangian", "mass_matrix", "christoffel_symbols",

@@ -4,7 +4,7 @@ A program that closes over a robot lets XLA fold every constant of it (the zeros
 ``sin``/``cos`` of ``alpha = +-90 deg``); a program that takes the robot as an argument (as the
 environments, sysid, domain randomisation and every JAX trainer do) folds nothing, and on XLA:CPU
 the two differ by an order of magnitude. ``RobotStructure`` makes the folding explicit
-(MJX's ``put_model`` rule, ../shared/STYLE.md sec. 11): recorded once on the host from a concrete
+(MJX's ``put_model`` rule): recorded once on the host from a concrete
 robot, it lists the entries that are *structural*:
 
 * exact zeros of the geometry (``dh_a``, ``dh_d``, ``placement_xyz``), the inertials (``mass``,
