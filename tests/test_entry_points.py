@@ -14,7 +14,7 @@ import jaxarm
 from jaxarm import sim, simulator as simulator_module
 from tiers import tiered
 
-ARMS = tiered(("rrpr", "puma560", "so101", "panda"), ("rrpr",))
+ARMS = tiered(("rrpr", "puma560", "so101", "panda"), ("rrpr",), marks={"panda": pytest.mark.slow})
 
 
 @pytest.mark.parametrize("name", ARMS)

@@ -21,7 +21,10 @@ import jaxarm
 from jaxarm import sim
 from tiers import tiered
 
-ARMS = tiered(jaxarm.list_robots(), ("rrpr",))
+# rrpr in the default suite; planar2 and rrpr_seed (small, quick to compile) in the extended tier;
+# the 5-7 DOF arms, whose gradient programs take minutes to compile on 2 cores, with -m slow.
+_SLOW = {name: pytest.mark.slow for name in ("puma560", "stanford", "panda", "ur5e", "so101")}
+ARMS = tiered(jaxarm.list_robots(), ("rrpr",), marks=_SLOW)
 REL = 1e-8  # the two routes agree to round-off; a wrong term is an O(1) relative error
 
 
@@ -83,7 +86,7 @@ def _rollout_case(robot, steps=30, batch=2):
     return robot, sim.init_state(robot, q0, qd0), taus * 1.02
 
 
-@pytest.mark.parametrize("name", tiered(jaxarm.list_robots(), ()))  # all extended: the reference gradient compiles slowly
+@pytest.mark.parametrize("name", tiered(jaxarm.list_robots(), (), marks=_SLOW))  # none by default: the reference gradient compiles slowly
 def test_rollout_gradients_equal_reference_and_finite_differences(name):
     """d loss / d (q0, masses, efforts) through ``Simulator.rollout``: the fast route (structure folded,
     each step checkpointed) against the reference simulator (1e-6 relative) and central differences."""

@@ -208,3 +208,11 @@ def test_a_log_with_fewer_rows_than_parameters_is_refused_by_name(tmp_path, caps
     assert main([str(tmp_path / "c.yaml"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "5 sample(s) (x 2 joint(s) = 10 regressor rows) for" in err and "identifiable parameters" in err, err
+
+
+def test_a_regressor_too_large_for_memory_is_refused_up_front_with_its_size():
+    from jaxarm.sysid.config import ConfigError, check_regressor_memory
+
+    assert check_regressor_memory("log", 1000, 4) == 1000 * 4 * 52 * 8
+    with pytest.raises(ConfigError, match=r"log: 10000000 samples .* need a 15.5 GiB regressor .*raise data.filter.decimate"):
+        check_regressor_memory("log", 10_000_000, 4)

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from jaxarm.sysid.config import LEAST_SQUARES, ConfigError, check_enough_rows, validate
+from jaxarm.sysid.config import LEAST_SQUARES, ConfigError, check_enough_rows, check_regressor_memory, validate
 
 __all__ = ["main", "run", "load_config", "ConfigError"]
 
@@ -260,6 +260,8 @@ def _linear(cfg, models, data, out, report, progress):
         _check_filter_use(cfg, log)
     train_p, kept = _prepare(data.train, cfg)
     held_p, held_kept = _prepare(data.heldout, cfg)
+    for what, prepared in (("training log", train_p), ("held-out log", held_p)):
+        check_regressor_memory(what, len(prepared), dof)
     W = np.asarray(stacked_regressor(true, train_p.q, train_p.qd, train_p.qdd))
     y = train_p.tau.reshape(-1)
     bp = base_parameters(true, W)

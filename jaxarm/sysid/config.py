@@ -25,7 +25,8 @@ import sys
 from jaxarm import errors as _errors
 from jaxarm.errors import short_repr
 
-__all__ = ["ConfigError", "validate", "check_enough_rows", "ESTIMATORS", "LEAST_SQUARES", "SOLVERS"]
+__all__ = ["ConfigError", "validate", "check_enough_rows", "check_regressor_memory", "REGRESSOR_BYTES_LIMIT",
+           "ESTIMATORS", "LEAST_SQUARES", "SOLVERS"]
 
 ESTIMATORS = ("ols", "wls", "iv", "simulation_error")
 LEAST_SQUARES = ("ols", "wls", "iv")          # followed by the consistent fit
@@ -340,3 +341,18 @@ def check_enough_rows(what, samples, dof, parameters):
         raise ConfigError(f"{what}: {samples} sample(s) (x {dof} joint(s) = {samples * dof} regressor rows) for "
                           f"{parameters} identifiable parameters; a fit needs more samples than parameters "
                           "(a longer log, less decimation, or a shorter filter window)")
+
+
+#: Largest stacked regressor a run builds [bytes]; above it the run is refused with the estimate.
+REGRESSOR_BYTES_LIMIT = 8 * 2**30
+
+
+def check_regressor_memory(what, samples, dof, limit=REGRESSOR_BYTES_LIMIT) -> int:
+    """The float64 stacked regressor's size for ``samples`` samples (``samples * dof * 13 dof * 8``
+    bytes), refused up front when above ``limit`` instead of running out of memory later."""
+    size = int(samples) * dof * 13 * dof * 8
+    if size > limit:
+        raise ConfigError(f"{what}: {samples} samples after the filter and data.filter.decimate need a "
+                          f"{size / 2**30:.1f} GiB regressor ({samples} x {dof} rows x {13 * dof} columns, float64), "
+                          f"above the {limit / 2**30:.0f} GiB limit; raise data.filter.decimate")
+    return size

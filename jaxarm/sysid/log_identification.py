@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from jaxarm.sysid.config import ConfigError, check_enough_rows
+from jaxarm.sysid.config import ConfigError, check_enough_rows, check_regressor_memory
 
 __all__ = ["identify", "DEFAULT_GRID"]
 
@@ -184,6 +184,7 @@ def _prepare(cfg, logs, what):
 def _rows(robot, prepared) -> list[_Rows]:
     from jaxarm.sysid.regressor import stacked_regressor
 
+    check_regressor_memory("data.logs", sum(len(d) for d in prepared), robot.dof)
     out = []
     for d in prepared:
         W = np.asarray(stacked_regressor(robot, d.q, d.qd, d.qdd))
