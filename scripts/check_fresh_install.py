@@ -10,6 +10,7 @@ import importlib
 import importlib.util
 import subprocess
 import sys
+import tempfile
 import traceback
 from pathlib import Path
 
@@ -116,7 +117,10 @@ def adapters_name_their_extra():
     from jaxarm.symbolic import require_sympy
 
     _raises_hint(require_sympy, "symbolic")
-    _raises_hint(lambda: __import__("jaxarm").load_robot("arm.urdf"), "urdf")  # jaxarm.urdf, lazily
+    # jaxarm.urdf imports its parser lazily, once the file is found (a missing file is a RobotSpecError).
+    urdf = Path(tempfile.mkdtemp()) / "arm.urdf"
+    urdf.write_text('<robot name="arm"><link name="base"/></robot>')
+    _raises_hint(lambda: __import__("jaxarm").load_robot(urdf), "urdf")
 
 
 def main() -> int:
