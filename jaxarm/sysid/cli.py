@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from jaxarm.sysid.config import LEAST_SQUARES, ConfigError, check_enough_rows, check_regressor_memory, validate
+from jaxarm.sysid.config import load_model as _load_model
 
 __all__ = ["main", "run", "load_config", "ConfigError"]
 
@@ -92,17 +93,6 @@ class _Data:
     noise_floor: np.ndarray | None = None
     traj: object = None
     sim: dict = dataclasses.field(default_factory=dict)   # integrator, substeps, dynamics
-
-
-def _load_model(key, value):
-    import jaxarm
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return jaxarm.load_robot(value)
-    except (ValueError, OSError) as err:
-        raise ConfigError(f"{key}={value!r}: {err}") from None
 
 
 def _run(cfg: dict, output: Path | None, progress: bool) -> dict:

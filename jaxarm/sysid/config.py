@@ -25,7 +25,7 @@ import sys
 from jaxarm import errors as _errors
 from jaxarm.errors import short_repr
 
-__all__ = ["ConfigError", "validate", "check_enough_rows", "check_regressor_memory", "REGRESSOR_BYTES_LIMIT",
+__all__ = ["ConfigError", "validate", "check_enough_rows", "check_regressor_memory", "REGRESSOR_BYTES_LIMIT", "load_model",
            "ESTIMATORS", "LEAST_SQUARES", "SOLVERS"]
 
 ESTIMATORS = ("ols", "wls", "iv", "simulation_error")
@@ -356,3 +356,17 @@ def check_regressor_memory(what, samples, dof, limit=REGRESSOR_BYTES_LIMIT) -> i
                           f"{size / 2**30:.1f} GiB regressor ({samples} x {dof} rows x {13 * dof} columns, float64), "
                           f"above the {limit / 2**30:.0f} GiB limit; raise data.filter.decimate")
     return size
+
+
+def load_model(key, value):
+    """``jaxarm.load_robot(value)`` for the config key ``key``; its errors as one ``ConfigError``."""
+    import warnings
+
+    import jaxarm
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return jaxarm.load_robot(value)
+    except (ValueError, OSError) as err:
+        raise ConfigError(f"{key}={value!r}: {err}") from None

@@ -43,6 +43,7 @@ import numpy as np
 import yaml
 
 from jaxarm.sysid.config import ConfigError, check_enough_rows, check_regressor_memory
+from jaxarm.sysid.config import load_model as _load_robot
 
 __all__ = ["identify", "DEFAULT_GRID"]
 
@@ -70,17 +71,6 @@ class _Compared:
     robot: object
     joint_spec: object = None
     joint_params: dict | None = None
-
-
-def _load_robot(key, value):
-    import jaxarm
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return jaxarm.load_robot(value)
-    except (ValueError, OSError) as err:
-        raise ConfigError(f"{key}={value!r}: {err}") from None
 
 
 def _joint_law(key, value, dof):

@@ -61,29 +61,38 @@ def plot_convergence(path: Path, histories: dict, title: str = "fit convergence"
     return Path(path)
 
 
-def plot_torques(path: Path, t, measured, predictions: dict, title: str = "held-out torque prediction") -> Path:
-    """Measured vs predicted efforts per joint on the held-out log."""
+def _per_joint_figure(path: Path, n: int, draw, *, width: float, row_height: float, title: str, xlabel: str,
+                      legend_columns: int) -> Path:
+    """One subplot per joint, shared x axis; ``draw(ax, j)`` fills subplot ``j``. Saved to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    measured = np.asarray(measured)
-    n = measured.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(7, 1.8 * n), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(n, 1, figsize=(width, row_height * n), sharex=True, squeeze=False)
     for j in range(n):
-        ax = axes[j, 0]
-        ax.plot(t, measured[:, j], color="0.6", lw=0.8, label="measured")
-        for name, pred in predictions.items():
-            ax.plot(t, np.asarray(pred)[:, j], lw=1.0, label=name)
-        ax.set_ylabel(f"tau{j + 1}")
+        draw(axes[j, 0], j)
     axes[0, 0].set_title(title)
-    axes[0, 0].legend(fontsize=7, ncol=3)
-    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7, ncol=legend_columns)
+    axes[-1, 0].set_xlabel(xlabel)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def plot_torques(path: Path, t, measured, predictions: dict, title: str = "held-out torque prediction") -> Path:
+    """Measured vs predicted efforts per joint on the held-out log."""
+    measured = np.asarray(measured)
+
+    def draw(ax, j):
+        ax.plot(t, measured[:, j], color="0.6", lw=0.8, label="measured")
+        for name, pred in predictions.items():
+            ax.plot(t, np.asarray(pred)[:, j], lw=1.0, label=name)
+        ax.set_ylabel(f"tau{j + 1}")
+
+    return _per_joint_figure(path, measured.shape[1], draw, width=7, row_height=1.8, title=title, xlabel="t [s]",
+                             legend_columns=3)
 
 
 def _uniform(t, x):
@@ -120,50 +129,28 @@ def residual_spectrum(t, residual, segment: float | None = None):
 
 def plot_residuals(path: Path, t, measured, predictions: dict, title: str = "held-out torque residuals") -> Path:
     """Residual (predicted minus measured) per joint over time, one line per model."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     measured = np.asarray(measured)
-    n = measured.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.6 * n), sharex=True, squeeze=False)
-    for j in range(n):
-        ax = axes[j, 0]
+
+    def draw(ax, j):
         for name, pred in predictions.items():
             ax.plot(t, np.asarray(pred)[:, j] - measured[:, j], lw=0.7, label=name)
         ax.axhline(0.0, color="0.5", lw=0.5)
         ax.set_ylabel(f"res{j + 1}")
-    axes[0, 0].set_title(title)
-    axes[0, 0].legend(fontsize=7, ncol=4)
-    axes[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+
+    return _per_joint_figure(path, measured.shape[1], draw, width=8, row_height=1.6, title=title, xlabel="t [s]",
+                             legend_columns=4)
 
 
 def plot_residual_spectra(path: Path, t, measured, predictions: dict,
                           title: str = "held-out residual spectrum (Welch)") -> Path:
     """Per-joint power spectral density of each model's residual (``residual_spectrum``), log-log."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     measured = np.asarray(measured)
-    n = measured.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(7, 1.6 * n), sharex=True, squeeze=False)
-    for j in range(n):
-        ax = axes[j, 0]
-        for name, pred in predictions.items():
-            freq, psd = residual_spectrum(t, np.asarray(pred)[:, j:j + 1] - measured[:, j:j + 1])
-            ax.loglog(freq[1:], np.maximum(psd[1:, 0], 1e-300), lw=0.8, label=name)
+    spectra = {name: residual_spectrum(t, np.asarray(pred) - measured) for name, pred in predictions.items()}
+
+    def draw(ax, j):
+        for name, (freq, psd) in spectra.items():
+            ax.loglog(freq[1:], np.maximum(psd[1:, j], 1e-300), lw=0.8, label=name)
         ax.set_ylabel(f"PSD{j + 1}")
-    axes[0, 0].set_title(title)
-    axes[0, 0].legend(fontsize=7, ncol=4)
-    axes[-1, 0].set_xlabel("frequency [Hz]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+
+    return _per_joint_figure(path, measured.shape[1], draw, width=7, row_height=1.6, title=title,
+                             xlabel="frequency [Hz]", legend_columns=4)
