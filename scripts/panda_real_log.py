@@ -16,7 +16,6 @@ import argparse
 import datetime
 import json
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -85,11 +84,6 @@ def main(argv=None) -> int:
     bundled = metrics["cv_pooled_mse"]["initial"]
     reduction = 1.0 - metrics["cv_summed_mse"]["identified"] / metrics["cv_summed_mse"]["initial"]
     worse = [f"j{j + 1}" for j, (a, b) in enumerate(zip(identified, bundled)) if a > b]
-    figures = Path(args.docs).with_suffix("")
-    figures.mkdir(parents=True, exist_ok=True)
-    for name in ("torque_prediction.png", "residuals.png", "residual_spectrum.png", "convergence.png"):
-        if (Path(args.output) / name).is_file():
-            shutil.copyfile(Path(args.output) / name, figures / name)
     reg = metrics["regularization"]
     rel = os.path.relpath(Path(args.config).resolve(), ROOT)
     lines = [
@@ -129,11 +123,8 @@ def main(argv=None) -> int:
         f"({os.cpu_count()} cores; load average {load_before[0]:.1f} before, {load_after[0]:.1f} after). Stages: "
         + ", ".join(f"{k} {v:.1f} s" for k, v in metrics["timings_s"].items()) + ".",
         "",
-        "![torques](sysid-panda-log/torque_prediction.png)",
-        "",
-        "![residuals](sysid-panda-log/residuals.png)",
-        "",
-        "![spectrum](sysid-panda-log/residual_spectrum.png)",
+        f"The run's plots (held-out torques, residuals over time, residual spectra) are in `{os.path.relpath(args.output, ROOT)}/`;"
+        " they draw the logged torques, which are GPL-3.0 data, so they are not copied into this repository.",
         "",
     ]
     Path(args.docs).write_text("\n".join(lines))
