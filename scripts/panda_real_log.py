@@ -6,8 +6,8 @@ Runs ``jaxarm-sysid`` on the shipped config (the log of Gaz et al. 2019, read fr
 it is GPL-3.0 and is not copied into this repository), then writes the docs page from the run's
 ``metrics.json``: the cross-validated per-joint torque RMSE of the identified model beside the
 bundled ``panda`` and Gaz et al.'s published model, whether the issue's bar is met (summed MSE at
-least 30 % below the bundled model, no joint worse), the wall time and the machine's load, and the
-run's plots (copied to docs/sysid-panda-log/).
+least 30 % below the bundled model, no joint worse), the wall time and the machine's load, and where
+the run's plots are (not copied here: they draw the GPL-3.0 log).
 """
 
 from __future__ import annotations
