@@ -9,7 +9,7 @@ the C compiler makes them one straight-line function (docs/simulator.md, "Latenc
 Supported: the elementwise primitives, the layout primitives (their element maps are computed here with
 NumPy, on index arrays), reductions, ``dot_general``, and the call primitives (``jit``, ``custom_jvp_call``,
 ``custom_vjp_call``, ``scan``, ``while``, ``cond``), inlined. Anything else raises ``NotImplementedError``
-naming the primitive. Values follow IEEE semantics (no ``-ffast-math``), so the non-finite checks of the
+naming the primitive and the JAX versions covered (``SUPPORTED_JAX``). Values follow IEEE semantics (no ``-ffast-math``), so the non-finite checks of the
 step hold. ``max``/``min`` propagate NaN as XLA's do.
 """
 
@@ -18,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import re
 import shutil
 import stat
 import subprocess
@@ -62,6 +63,31 @@ _REDUCTIONS = {"reduce_sum": ("+", "0"), "reduce_prod": ("*", "1"), "reduce_max"
                "reduce_min": ("min", "INFINITY"), "reduce_and": ("&&", "1"), "reduce_or": ("||", "0")}
 _CUMULATIVE = {"cumsum": "+", "cumprod": "*", "cummax": "max", "cummin": "min"}
 _STACK_LIMIT = 1 << 20  # bytes of local arrays: a thread's stack is 8 MiB by default on Linux
+# The JAX versions whose primitives (names and parameters) this translator covers; pyproject.toml
+# declares the same range as [tool.jaxarm] c-backend-jax (tests/test_c_backend_boundary.py ties them).
+# A JAX outside it may rename or add primitives: translation then stops at the first one it does not know.
+SUPPORTED_JAX = (">=0.4.30", "<0.11")
+
+
+def _version_tuple(text: str) -> tuple[int, ...]:
+    return tuple(int(part) for part in re.findall(r"\d+", text.split("+")[0])[:3])
+
+
+def jax_in_supported_range(version: str) -> bool:
+    """Whether JAX ``version`` (e.g. ``"0.10.2"``) lies in ``SUPPORTED_JAX``."""
+    low, high = (_version_tuple(bound.lstrip("<>=")) for bound in SUPPORTED_JAX)
+    return low <= _version_tuple(version) < high
+
+
+def _unknown_primitive(name: str) -> NotImplementedError:
+    """The error for a primitive the translator does not know: its name, the supported JAX range, the running JAX."""
+    import jax
+
+    where = "inside" if jax_in_supported_range(jax.__version__) else "OUTSIDE"
+    return NotImplementedError(
+        f"the C backend does not translate primitive {name!r}; the translator covers the primitives of JAX "
+        f"{','.join(SUPPORTED_JAX)} (pyproject.toml [tool.jaxarm] c-backend-jax) and this is JAX "
+        f"{jax.__version__}, {where} that range; use backend='xla' for this program")
 
 
 class _Value:
@@ -230,7 +256,7 @@ class _Translator:
             key = _CALLS[name]
             inner = params.get(key) if key else None
             if inner is None:
-                raise NotImplementedError(f"the C backend does not translate primitive {name!r}")
+                raise _unknown_primitive(name)
             if hasattr(inner, "consts"):
                 return self.closed(inner, args)
             return self.jaxpr(inner, args)
@@ -245,7 +271,7 @@ class _Translator:
         if len(avals) != 1:
             if name == "unstack":
                 return self.layout_many(name, params, args, avals)
-            raise NotImplementedError(f"the C backend does not translate primitive {name!r}")
+            raise _unknown_primitive(name)
         aval = avals[0]
         if name in ("reshape", "squeeze", "expand_dims") or (
                 name == "broadcast_in_dim" and args[0].size == int(np.prod(aval.shape, dtype=int))):
@@ -333,7 +359,7 @@ class _Translator:
                 product = " * ".join([a] * abs(y)) if y else "1"
                 return f"({product})" if y >= 0 else f"(1 / ({product}))"
             return power, args
-        raise NotImplementedError(f"the C backend does not translate primitive {name!r}")
+        raise _unknown_primitive(name)
 
     # ---- layout: element maps computed on index arrays -------------------------------------------------------
     def layout(self, name, params, args, aval):
@@ -542,7 +568,7 @@ def _numpy_layout(name, params, ids, aval):
             slices.append(slice(low, low + (size - 1) * (interior + 1) + 1 if size else low, interior + 1))
         result[tuple(slices)] = operand
         return result
-    raise NotImplementedError(f"the C backend does not translate primitive {name!r}")
+    raise _unknown_primitive(name)
 
 
 def translate(closed_jaxpr, batched=None) -> tuple[str, list, list]:
