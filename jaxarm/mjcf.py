@@ -27,7 +27,6 @@ Reference: MuJoCo XML reference, https://mujoco.readthedocs.io/en/stable/XMLrefe
 
 from __future__ import annotations
 
-import math
 from xml.sax.saxutils import quoteattr
 
 import jax
@@ -36,6 +35,7 @@ import numpy as np
 from jaxarm.inertia_order import YAML_INERTIA_ORDER, inertia6_from_matrix
 from jaxarm.kinematics import joint_placements
 from jaxarm.robot import Robot, SingularMassMatrixError
+from jaxarm.spatial import joint_motion
 
 __all__ = ["to_mjcf", "MJCF_INTEGRATORS"]
 
@@ -51,14 +51,8 @@ def _vec(v) -> str:
 
 
 def _motion_matrix(revolute, axis, x):
-    """(4, 4) rotation by ``x`` about the unit ``axis`` (Rodrigues) or translation ``x axis``, float64."""
-    h = np.eye(4)
-    if revolute:
-        k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-        h[:3, :3] = np.eye(3) + math.sin(x) * k + (1.0 - math.cos(x)) * k @ k
-    else:
-        h[:3, 3] = x * axis
-    return h
+    """(4, 4) rotation by ``x`` about the unit ``axis`` or translation ``x axis``, float64."""
+    return joint_motion(axis, x, revolute=revolute)
 
 
 # Relative slack of the triangle inequality of principal moments that the export absorbs: a moment
