@@ -43,7 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxarm.errors import RobotSpecError
+from jaxarm.errors import RobotSpecError, short_repr
 
 __all__ = ["Robot", "RobotSpecError", "SingularMassMatrixError"]
 
@@ -144,28 +144,43 @@ class Robot:
         return not any(self.telescoping)
 
     def replace(self, **changes) -> "Robot":
-        """A copy with some fields changed (e.g. new masses for domain randomisation).
+        """A copy with some fields changed (e.g. new masses for domain randomisation), checked as a
+        loaded model is.
 
         Concrete new arrays (and Python numbers or lists, converted to arrays of the field's
-        dtype) are checked by the rules a loaded model obeys (``jaxarm.model_io.check_robot_values``):
-        shapes, finite values, joint limits, unit axes and rigid transforms raise; a negative mass,
-        a non-positive-semi-definite inertia or a negative friction warns
-        (``PhysicalConsistencyWarning``), because parameter estimates (ordinary least squares in
-        ``jaxarm.sysid``) legitimately have them. Traced values (inside ``jit``, ``vmap``,
-        ``grad``) are not checked, so ``replace`` stays free in compiled code.
+        dtype) are checked by the rules ``robot_from_dict`` applies to a file
+        (``jaxarm.model_io.check_robot_values`` with ``physical="raise"``): the shape for ``dof``
+        joints (leading batch axes allowed: a stack of robots for ``vmap``), finite values (limits
+        may be infinite), masses >= 0 (0 only with the COM at the origin), symmetric positive
+        semi-definite inertias, armature and friction >= 0, ``q_lower < q_upper``, positive
+        velocity / effort limits and Coulomb velocity scale, unit joint axes, rigid placements and
+        base / tool transforms. An inertia that breaks the triangle inequality of principal
+        moments warns (``PhysicalConsistencyWarning``), as the loader does: textbook point-mass
+        models (the bundled ``rrpr_seed``) have such inertias.
+
+        Traced values (inside ``jit``, ``vmap``, ``grad``) have their shapes checked but not their
+        values (there are none to read on the host), so ``replace`` stays free in compiled code.
+        Code that builds intermediate robots on the host which may legitimately break a rule
+        (a least-squares estimate with a negative mass) uses ``replace_unchecked`` and checks the
+        result itself (``jaxarm.sysid.is_physically_consistent``).
 
         Raises:
-            RobotSpecError: a concrete value breaks a rule (the message names field and joint).
+            RobotSpecError: a value breaks a rule; the message names the field and joint, shows the
+                value (truncated) and what was expected.
             TypeError: an unknown field name.
         """
         changes = {name: _as_array(name, value, getattr(self, name, None)) for name, value in changes.items()}
         robot = dataclasses.replace(self, **changes)
-        concrete = [name for name, value in changes.items()
-                    if name in _ARRAY_FIELDS and not isinstance(value, jax.core.Tracer)]
+        arrays = [name for name in changes if name in _ARRAY_FIELDS]
+        traced = [name for name in arrays if isinstance(changes[name], jax.core.Tracer)]
+        if traced:
+            _check_traced_shapes(robot, traced)
+        concrete = [name for name in arrays if name not in traced]
         if concrete:
             from jaxarm.model_io import check_robot_values  # the loader's rules (model_io imports robot)
 
-            check_robot_values(robot, concrete, origin="Robot.replace", physical="warn")
+            check_robot_values(_with_placeholders(robot, concrete), concrete, origin="Robot.replace",
+                               physical="raise")
         return robot
 
     def replace_unchecked(self, **changes) -> "Robot":
@@ -184,8 +199,49 @@ class Robot:
 def _as_array(name, value, old):
     """Python numbers and lists for an array field become arrays of the old field's dtype."""
     if name in _ARRAY_FIELDS and isinstance(value, (int, float, list, tuple)) and not isinstance(value, bool):
-        return jnp.asarray(value, dtype=getattr(old, "dtype", None))
+        try:
+            return jnp.asarray(value, dtype=getattr(old, "dtype", None))
+        except (TypeError, ValueError):
+            raise RobotSpecError(f"Robot.replace: {name} = {short_repr(value)}: expected a numeric array "
+                                 f"of shape {getattr(old, 'shape', '?')}") from None
     return value
+
+
+def _field_shape(robot: Robot, name: str) -> Tuple[int, ...]:
+    """The shape of array field ``name`` for ``robot.dof`` joints (without batch axes)."""
+    n = robot.dof
+    if name in ("placement_xyz", "joint_axis", "com", "com_per_q"):
+        return (n, 3)
+    if name in ("placement_rotation", "inertia", "inertia_per_q2"):
+        return (n, 3, 3)
+    return {"coulomb_velocity": (), "gravity": (3,), "base": (4, 4), "tool": (4, 4)}.get(name, (n,))
+
+
+def _check_traced_shapes(robot: Robot, names) -> None:
+    """Shapes of traced fields (static under tracing, so checkable at no runtime cost)."""
+    for name in names:
+        shape, expected = tuple(getattr(robot, name).shape), _field_shape(robot, name)
+        if len(shape) < len(expected) or shape[len(shape) - len(expected):] != expected:
+            raise RobotSpecError(f"Robot.replace: {name} has shape {shape}; expected {expected} for robot "
+                                 f"{short_repr(robot.name)} with {robot.dof} joints (leading batch axes allowed)")
+
+
+# Rules that read two fields (the mass with the COM, the lower with the upper limit).
+_PARTNERS = {"mass": "com", "com": "mass", "q_lower": "q_upper", "q_upper": "q_lower"}
+
+
+def _with_placeholders(robot: Robot, concrete) -> Robot:
+    """``robot`` with each traced partner of a concrete field replaced by a value that passes the
+    shared rule (unit masses, a COM at the origin, infinite limits), so the concrete field's own
+    rules still run on the host."""
+    fill = {}
+    for name in concrete:
+        partner = _PARTNERS.get(name)
+        value = getattr(robot, partner) if partner else None
+        if partner and isinstance(value, jax.core.Tracer):
+            constant = {"mass": 1.0, "com": 0.0, "q_lower": -np.inf, "q_upper": np.inf}[partner]
+            fill[partner] = np.full(value.shape, constant)
+    return dataclasses.replace(robot, **fill) if fill else robot
 
 
 jax.tree_util.register_dataclass(

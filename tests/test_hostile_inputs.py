@@ -336,23 +336,51 @@ def test_replace_refuses_what_the_loader_refuses():
             robot.replace(**changes)
 
 
-def test_replace_warns_on_unphysical_inertial_values():
-    """Before: a negative mass gave NaN without a word. An estimate (ordinary least squares in
-    jaxarm.sysid) may be unphysical and still useful, so these warn rather than raise."""
+def test_replace_refuses_unphysical_inertial_values():
+    """Before: a negative mass gave NaN without a word (later: a warning and NaN). A loaded model
+    refuses these, and so does replace; a fit's intermediate estimates go through replace_unchecked."""
     import jax.numpy as jnp
-
-    from jaxarm import PhysicalConsistencyWarning
 
     robot = jaxarm.load_robot("rrpr")
     cases = [
         (dict(mass=robot.mass.at[1].set(-1.0)), r"mass\[1\] = -1.0: expected a positive mass"),
+        (dict(mass=robot.mass.at[3].set(0.0), com=robot.com.at[3].set(jnp.array([0.0, 0.0, 0.1], robot.com.dtype))),
+         r"mass\[3\] = 0.0: expected a positive mass \[kg\] for a link with com"),
         (dict(inertia=robot.inertia.at[2].set(jnp.diag(jnp.array([0.01, 0.01, -0.01], robot.inertia.dtype)))),
          r"inertia\[2\] = .*positive semi-definite"),
+        (dict(inertia=robot.inertia.at[1, 0, 1].set(0.5)), r"inertia\[1\] = .*a symmetric matrix"),
         (dict(viscous=[0.1, 0.1, -0.2, 0.0]), r"viscous\[2\] = -0.2"),
+        (dict(coulomb=-robot.coulomb - 1.0), r"coulomb\[0\] = -"),
+        (dict(armature=robot.armature.at[0].set(-1e-3)), r"armature\[0\] = -0.001: expected a non-negative"),
+        (dict(mass=[1.0, [2.0, 3.0]]), r"mass = \[1.0, \[2.0, 3.0\]\]: expected a numeric array of shape \(4,\)"),
     ]
     for changes, message in cases:
-        with pytest.warns(PhysicalConsistencyWarning, match=message):
+        with pytest.raises(RobotSpecError, match=message):
             robot.replace(**changes)
+    # The one rule the loader only warns about (a textbook point mass has such an inertia) warns here too.
+    from jaxarm import PhysicalConsistencyWarning
+
+    with pytest.warns(PhysicalConsistencyWarning, match=r"inertia\[2\] has principal moments .*triangle"):
+        robot.replace(inertia=robot.inertia.at[2].set(jnp.diag(jnp.array([0.01, 0.01, 0.05], robot.inertia.dtype))))
+
+
+def test_replace_checks_traced_shapes_and_the_concrete_values_beside_them():
+    """Traced values have no values on the host, but their shapes are static: a wrong-length mass
+    inside jit or vmap is refused at trace time; a concrete field beside a traced robot is checked."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    robot = jaxarm.load_robot("rrpr")
+    with pytest.raises(RobotSpecError, match=r"mass has shape \(3,\); expected \(4,\)"):
+        jax.jit(lambda m: robot.replace(mass=m).mass)(jnp.ones(3))
+    with pytest.raises(RobotSpecError, match=r"inertia has shape \(4, 3\); expected \(4, 3, 3\)"):
+        jax.vmap(lambda i: robot.replace(inertia=i).mass)(jnp.ones((2, 4, 3)))
+    with pytest.raises(RobotSpecError, match=r"mass\[0\] = -1.0"):
+        jax.jit(lambda r: r.replace(mass=-np.ones(4)).mass)(robot)  # the COM it pairs with is traced
+    with pytest.raises(RobotSpecError, match=r"com\[0, 0\] = nan"):
+        jax.jit(lambda r: r.replace(com=np.full((4, 3), np.nan)).mass)(robot)
+    assert jax.jit(lambda r: r.replace(q_upper=np.full(4, 10.0)).q_upper)(robot).shape == (4,)
 
 
 def test_replace_accepts_legitimate_changes_and_stays_free_under_jit():
