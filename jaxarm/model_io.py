@@ -26,6 +26,7 @@ from jaxarm.errors import short_repr
 from jaxarm.inertia_order import YAML_INERTIA_ORDER, inertia6_from_matrix, inertia_matrix_from6
 from jaxarm.joint_ranges import joint_ranges
 from jaxarm.robot import Robot, RobotSpecError
+from jaxarm.spatial import matrix_rpy, rpy_matrix  # noqa: F401 (also importable from here, as before)
 
 __all__ = [
     "load_robot",
@@ -306,32 +307,6 @@ def _check_triangle(origin, field, eig):
             "point-mass textbook models; physically consistent models must not do this)",
             PhysicalConsistencyWarning, stacklevel=4,
         )
-
-
-def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """(3, 3) ``Rz(yaw) Ry(pitch) Rx(roll)`` (fixed-axis X-Y-Z, URDF's ``rpy``), angles in radians."""
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
-def matrix_rpy(rot) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) [rad] with ``rpy_matrix(roll, pitch, yaw) == rot`` (the inverse of ``rpy_matrix``).
-
-    Accurate to round-off at and near gimbal lock (pitch = +-90 deg): pitch is
-    ``atan2(-r20, hypot(r00, r10))`` (``asin(-r20)`` loses ~1e-16 / cos(pitch): 1e-11 for the
-    SO-101's rpy 1.5708), and roll is read from ``(Rz(yaw) Ry(pitch))^T rot``, which absorbs an
-    ill-defined yaw. Checked against trimesh's ``euler_matrix`` in tests/test_urdf.py.
-    """
-    rot = np.asarray(rot, dtype=float)
-    cos_pitch = math.hypot(rot[0, 0], rot[1, 0])
-    pitch = math.atan2(-rot[2, 0], cos_pitch)
-    yaw = math.atan2(rot[1, 0], rot[0, 0]) if cos_pitch > 1e-300 else 0.0
-    rest = rpy_matrix(0.0, pitch, yaw).T @ rot  # = Rx(roll)
-    return math.atan2(rest[2, 1], rest[1, 1]), pitch, yaw
 
 
 def _rotation(origin, field, value):

@@ -4,7 +4,8 @@
 every rigidly attached body into the link that carries it, and builds the robot through the one
 construction path of the library, ``jaxarm.robot_from_dict`` (which validates it like any YAML
 model). ``urdf_to_dict`` stops one step earlier and returns the YAML-schema dict (convention
-``placement``); ``python -m jaxarm.urdf PATH -o arm.yaml`` writes it as a YAML file.
+``placement``); the command line ``jaxarm-urdf PATH -o arm.yaml`` (``jaxarm.urdf_cli``) writes it as a
+YAML file.
 
 Mapping (URDF specification: http://wiki.ros.org/urdf/XML/joint and .../link):
 
@@ -40,11 +41,7 @@ failure is a ``RobotSpecError`` naming the joint or link; the list is in docs/ur
 
 from __future__ import annotations
 
-import argparse
 import math
-import shlex
-import sys
-import textwrap
 import warnings
 from pathlib import Path
 from typing import Any
@@ -52,10 +49,10 @@ from typing import Any
 import numpy as np
 
 from jaxarm.errors import short_repr
-from jaxarm.model_io import matrix_rpy
 from jaxarm.robot import Robot, RobotSpecError
+from jaxarm.spatial import combine_inertias, joint_motion, matrix_rpy
 
-__all__ = ["load_urdf", "urdf_to_dict", "LockedJointWarning", "URDFSpecWarning", "example_robot_data_path", "main"]
+__all__ = ["load_urdf", "urdf_to_dict", "LockedJointWarning", "URDFSpecWarning"]
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
 _KNOWN_TYPES = _MOVABLE + ("fixed", "floating", "planar")
@@ -83,16 +80,10 @@ def _pose_dict(h: np.ndarray) -> dict:
 
 
 def _motion(kind: str, axis: np.ndarray, q: float) -> np.ndarray:
-    """(4, 4) joint motion ``M(axis, q)``: rotation about a unit axis (Rodrigues) or translation."""
-    h = np.eye(4)
-    if q == 0.0 or kind == "fixed":
-        return h
-    if kind == "prismatic":
-        h[:3, 3] = q * axis
-    else:
-        k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-        h[:3, :3] = np.eye(3) + math.sin(q) * k + (1.0 - math.cos(q)) * (k @ k)
-    return h
+    """(4, 4) joint motion ``M(axis, q)`` of a URDF joint type (a fixed joint does not move)."""
+    if kind == "fixed":
+        return np.eye(4)
+    return joint_motion(axis, q, revolute=kind != "prismatic")
 
 
 class _Body:
@@ -102,21 +93,9 @@ class _Body:
         self.mass, self.com, self.inertia = 0.0, np.zeros(3), np.zeros((3, 3))
 
     def add(self, mass: float, com: np.ndarray, inertia: np.ndarray) -> None:
-        """Add a body (inertia about its own COM, same axes); parallel-axis theorem in the form
-        ``I = I1 + I2 + m1 m2 / (m1 + m2) [d]x^T [d]x`` with ``d = c2 - c1`` (Pinocchio's
-        ``Inertia::operator+``), which never subtracts two large numbers."""
-        total = self.mass + mass
-        if mass == 0.0:
-            self.inertia = self.inertia + inertia
-            return
-        if self.mass == 0.0:
-            self.mass, self.com, self.inertia = mass, com.copy(), self.inertia + inertia
-            return
-        d = com - self.com
-        cross_squared = np.dot(d, d) * np.eye(3) - np.outer(d, d)
-        self.inertia = self.inertia + inertia + (self.mass * mass / total) * cross_squared
-        self.com = self.com + (mass / total) * d
-        self.mass = total
+        """Add a body (inertia about its own COM, same axes) by the parallel-axis rule
+        (``jaxarm.spatial.combine_inertias``)."""
+        self.mass, self.com, self.inertia = combine_inertias(self.mass, self.com, self.inertia, mass, com, inertia)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -602,113 +581,27 @@ def load_urdf(path: str | Path, *, base_link: str | None = None, tip_link: str |
 
 
 # ---------------------------------------------------------------------------------------------
-# example-robot-data (test extra) and the command line
+# Names that moved (kept for one release): the example-robot-data lookup is jaxarm.robot_data, the
+# command line is jaxarm.urdf_cli (console script jaxarm-urdf).
+
+_MOVED = {"example_robot_data_path": ("jaxarm.robot_data", "example_robot_data_path"),
+          "main": ("jaxarm.urdf_cli", "main")}
 
 
-def example_robot_data_path(relative: str) -> Path:
-    """Path of a file shipped by the ``example-robot-data`` package (a test extra, ~400 MB
-    installed), e.g. ``"robots/panda_description/urdf/panda.urdf"``.
+def __getattr__(name: str):
+    if name in _MOVED:
+        module, attribute = _MOVED[name]
+        warnings.warn(f"jaxarm.urdf.{name} is deprecated; use {module}.{attribute}", DeprecationWarning,
+                      stacklevel=2)
+        import importlib
 
-    Raises:
-        FileNotFoundError: the package or the file is not installed.
-    """
-    from importlib import metadata
-
-    try:
-        files = metadata.files("example-robot-data") or []
-    except metadata.PackageNotFoundError as err:
-        raise FileNotFoundError(
-            "example-robot-data is not installed (pip install example-robot-data; it is in "
-            "jaxarm's dev extra)") from err
-    suffix = "share/example-robot-data/" + relative.lstrip("/")
-    for file in files:
-        if str(file).replace("\\", "/").endswith(suffix):
-            located = Path(file.locate())
-            if located.is_file():
-                return located
-    raise FileNotFoundError(f"example-robot-data has no file {relative!r}")
-
-
-_ERD_PREFIX = "example-robot-data:"
-
-
-def _resolve(path: str) -> Path:
-    if path.startswith(_ERD_PREFIX):
-        return example_robot_data_path(path[len(_ERD_PREFIX):])
-    return Path(path)
-
-
-def _upstream_notes(path: Path) -> list[str]:
-    """``upstream:``/``license:`` lines of the README beside an example-robot-data description."""
-    readme = path.parent.parent / "README.md"
-    if not readme.is_file():
-        return []
-    lines = [line.strip() for line in readme.read_text(errors="replace").splitlines()]
-    return [line for line in lines if line.lower().startswith(("upstream:", "license:", "licence:"))]
-
-
-def _yaml_text(spec: dict, header: list[str]) -> str:
-    import yaml
-
-    body = yaml.safe_dump(spec, sort_keys=False, default_flow_style=None, width=100)
-    return "".join(f"# {line}\n" if line else "#\n" for line in header) + body
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m jaxarm.urdf PATH [--base-link X] [--tip-link Y] [--name N] [-o out.yaml]``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m jaxarm.urdf",
-        description="Write the serial chain of a URDF as a jaxarm robot YAML (placement form).")
-    parser.add_argument("path", help="the .urdf file, or example-robot-data:<path inside the package>, "
-                                     "e.g. example-robot-data:robots/panda_description/urdf/panda.urdf")
-    parser.add_argument("--base-link", default=None, help="frame 0 (default: the URDF root link)")
-    parser.add_argument("--tip-link", default=None,
-                        help="last link of the chain; movable joints off the chain are locked at q = 0")
-    parser.add_argument("--name", default=None, help="model name (default: the URDF robot name)")
-    parser.add_argument("--note", action="append", default=[],
-                        help="a sentence for the file header and the model's notes (repeatable)")
-    parser.add_argument("-o", "--output", default=None, help="YAML file to write (default: stdout)")
-    parser.add_argument("--no-strict", action="store_true",
-                        help="load revolute/prismatic joints without <limit> unbounded, with a warning")
-    args = parser.parse_args(argv)
-    try:
-        path = _resolve(args.path)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", LockedJointWarning)
-            spec = urdf_to_dict(path, base_link=args.base_link, tip_link=args.tip_link, strict=not args.no_strict)
-    except (RobotSpecError, FileNotFoundError, ModuleNotFoundError) as err:
-        print(f"python -m jaxarm.urdf: error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 2
-    if args.name:
-        spec["name"] = args.name
-    if args.note:
-        spec["notes"] = " ".join(args.note) + " | " + spec["notes"]
-    if args.path.startswith(_ERD_PREFIX):
-        from importlib import metadata
-
-        spec["source"] = spec["source"].replace(
-            f"URDF {path.name}", f"URDF {args.path} (example-robot-data "
-            f"{metadata.version('example-robot-data')})", 1)
-    command = ["python", "-m", "jaxarm.urdf"] + (sys.argv[1:] if argv is None else list(argv))
-    header = ["Generated from a URDF by jaxarm.urdf (docs/urdf.md); do not edit by hand. Regenerate with:",
-              "  " + shlex.join(command),
-              f"Source: {spec['source']}"]
-    header += [f"  {line}" for line in _upstream_notes(path)]
-    header += [textline for note in args.note for textline in textwrap.wrap(note, 96)]
-    header += [f"Warning: {str(w.message).replace(str(path), args.path)}"
-               for w in caught if issubclass(w.category, LockedJointWarning)]
-    text = _yaml_text(spec, header)
-    for w in caught:
-        if not issubclass(w.category, LockedJointWarning):
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    if args.output:
-        Path(args.output).write_text(text)
-        print(f"wrote {args.output}: {len(spec['links'])} joints, tip {args.tip_link or 'default'}",
-              file=sys.stderr)
-    else:
-        sys.stdout.write(text)
-    return 0
+        return getattr(importlib.import_module(module), attribute)
+    raise AttributeError(f"module 'jaxarm.urdf' has no attribute {name!r}")
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    warnings.warn("python -m jaxarm.urdf is deprecated; use jaxarm-urdf (python -m jaxarm.urdf_cli)",
+                  DeprecationWarning, stacklevel=1)
+    from jaxarm.urdf_cli import main as _main
+
+    raise SystemExit(_main())

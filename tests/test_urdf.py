@@ -36,6 +36,7 @@ from jaxarm.robot import RobotSpecError
 from jaxarm.structure import RobotStructure
 
 pytest.importorskip("yourdfpy", reason="URDF import needs yourdfpy (pip install 'jaxarm[urdf]')")
+from jaxarm import robot_data, urdf_cli  # noqa: E402
 from jaxarm import urdf as jurdf  # noqa: E402
 from jaxarm.urdf import LockedJointWarning, load_urdf, urdf_to_dict  # noqa: E402
 from tiers import tiered  # noqa: E402
@@ -281,7 +282,7 @@ def test_rpy_extraction_round_trips_including_gimbal_lock():
     """``matrix_rpy`` (what the loader writes as ``rpy``) inverts trimesh's URDF rpy (what
     yourdfpy uses) to round-off, also at and near pitch = +-90 deg, where an asin-based
     extraction loses up to ~sqrt(eps)."""
-    from jaxarm.model_io import matrix_rpy, rpy_matrix
+    from jaxarm.spatial import matrix_rpy, rpy_matrix
 
     rng = np.random.default_rng(0)
     angles = [tuple(rng.uniform(-math.pi, math.pi, 3)) for _ in range(200)]
@@ -417,13 +418,13 @@ def test_load_robot_reads_a_urdf_path(tmp_path):
 def test_cli_writes_yaml_that_loads_to_the_same_robot(tmp_path):
     path = _write(tmp_path, _two_link())
     out = Path(tmp_path) / "arm.yaml"
-    assert jurdf.main([str(path), "--tip-link", "l2", "--name", "two_link", "-o", str(out)]) == 0
+    assert urdf_cli.main([str(path), "--tip-link", "l2", "--name", "two_link", "-o", str(out)]) == 0
     text = out.read_text()
     assert text.startswith("# Generated from a URDF") and "--tip-link l2" in text
     import yaml
 
     assert yaml.safe_load(text)["source"] == "URDF test_arm.urdf: base_link base, tip_link l2"
-    assert jurdf.main([str(path), "--tip-link", "nowhere", "-o", str(out)]) == 2  # error, file kept
+    assert urdf_cli.main([str(path), "--tip-link", "nowhere", "-o", str(out)]) == 2  # error, file kept
     from_yaml = jaxarm.load_robot(out, check_mass_matrix=False)
     direct = load_urdf(path, tip_link="l2", check_mass_matrix=False)
     assert from_yaml.name == "two_link"
@@ -432,13 +433,39 @@ def test_cli_writes_yaml_that_loads_to_the_same_robot(tmp_path):
         np.testing.assert_array_equal(getattr(from_yaml, field), getattr(direct, field), err_msg=field)
 
 
+def test_cli_error_is_one_line_and_exit_2(tmp_path, capsys):
+    assert urdf_cli.main([str(Path(tmp_path) / "missing.urdf")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxarm-urdf: error: ") and err.count("\n") == 1, err
+
+
+def test_moved_urdf_names_warn_and_still_work(tmp_path):
+    """``jaxarm.urdf.main`` / ``.example_robot_data_path`` and ``python -m jaxarm.urdf``: deprecated
+    aliases of ``jaxarm.urdf_cli.main`` and ``jaxarm.robot_data.example_robot_data_path`` (one release)."""
+    import subprocess
+    import sys
+
+    with pytest.warns(DeprecationWarning, match=r"jaxarm\.urdf\.main is deprecated; use jaxarm\.urdf_cli\.main"):
+        assert jurdf.main is urdf_cli.main
+    with pytest.warns(DeprecationWarning, match=r"use jaxarm\.robot_data\.example_robot_data_path"):
+        assert jurdf.example_robot_data_path is robot_data.example_robot_data_path
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        jurdf.no_such_name  # noqa: B018
+    path = _write(tmp_path, _two_link())
+    run = subprocess.run([sys.executable, "-m", "jaxarm.urdf", str(path), "--tip-link", "l2"],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert "python -m jaxarm.urdf is deprecated; use jaxarm-urdf" in run.stderr
+    assert run.stdout.startswith("# Generated from a URDF by jaxarm-urdf")
+
+
 # ---------------------------------------------------------------------------------------------
 # Against Pinocchio
 
 
 def _erd(relative):
     try:
-        return jurdf.example_robot_data_path(relative)
+        return robot_data.example_robot_data_path(relative)
     except FileNotFoundError as err:
         pytest.skip(f"example-robot-data not available: {err}")
 
