@@ -68,10 +68,10 @@ def test_cli_writes_run_folder_and_loadable_model(tmp_path):
 
 
 def test_sysid_run_computes_in_float64_and_restores_x64(tmp_path):
-    """``jaxarm.sysid.cli.run`` called with x64 off (as from a float32 session) on the tiny config
+    """``jaxarm.sysid.pipeline.run`` called with x64 off (as from a float32 session) on the tiny config
     above: exact-data OLS recovers the parameters to float64 accuracy, and x64 is still off after.
     (Next to the test above, whose compiled float64 programs it reuses: the same config.)"""
-    from jaxarm.sysid.cli import run
+    from jaxarm.sysid.pipeline import run
 
     with jax.enable_x64(False):
         metrics = run(_tiny_planar2(tmp_path / "run"), progress=False)
@@ -196,3 +196,17 @@ def test_cli_log_errors_are_one_line_with_exit_status_2(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.startswith("jaxarm-sysid: error: ") and message in err and err.count("\n") == 1, err
         assert "Traceback" not in err and "np.float64" not in err
+
+
+def test_the_pipelines_former_cli_names_warn_and_still_work():
+    """``jaxarm.sysid.cli.run`` / ``.load_config`` (and the stage functions) moved to
+    ``jaxarm.sysid.pipeline``: deprecated aliases for one release."""
+    from jaxarm.sysid import cli, pipeline
+
+    for name in ("run", "load_config", "_models"):
+        with pytest.warns(DeprecationWarning, match=rf"jaxarm\.sysid\.cli\.{name} is deprecated; use "
+                                                     rf"jaxarm\.sysid\.pipeline\.{name}"):
+            assert getattr(cli, name) is getattr(pipeline, name)
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        cli.nothing  # noqa: B018
+

@@ -4,7 +4,8 @@ Data flow: excitation trajectory -> data (synthetic, or logs read by ``readers.r
 text, ROS 2 bag / MCAP) -> regressor (+ ``joint_models``) -> base parameters -> least squares / IV /
 consistent fit (regularised, cross-validated for real logs: ``log_identification``) /
 simulation-error fit -> report.
-See ``docs/sysid.md`` and the ``jaxarm-sysid`` command (``jaxarm.sysid.cli``).
+See ``docs/sysid.md``; the pipeline from a config to a run folder is ``jaxarm.sysid.pipeline.run``, the
+``jaxarm-sysid`` command ``jaxarm.sysid.cli``.
 Needs the ``sysid`` extra (``pip install "jaxarm[sysid]"``), checked here once.
 """
 

@@ -639,7 +639,7 @@ def run_loop(config: dict, output: str | Path | None = None, progress: bool = Tr
     import jax
 
     import jaxarm
-    from jaxarm.sysid.cli import run as sysid_run
+    from jaxarm.sysid.pipeline import run as sysid_run
 
     cfg = validate_config(config)
     out = Path(output or cfg["output"])
