@@ -3,6 +3,8 @@
 * ``jaxarm/Reach-v0`` -- ``jaxarm.envs.reach.ReachEnv``: put the tool tip on a 3-D target.
 * ``jaxarm/ReachGoal-v0`` -- ``jaxarm.envs.reach.ReachGoalEnv``: the same task with
   Dict goal observations and ``compute_reward`` (SB3's ``HerReplayBuffer``).
+* ``jaxarm/Reach-v1``, ``jaxarm/ReachGoal-v1`` -- ``ReachEnvV1``, ``ReachGoalEnvV1``: the same
+  tasks where divergence never pays (``jaxarm.envs.core``, "Divergence penalty").
 
 Both have a ``vector_entry_point`` (``jaxarm.envs.vector``): ``gymnasium.make_vec(id,
 num_envs=N)`` returns one JAX-batched ``VectorEnv``. ``jaxarm.envs.sb3.JaxVecEnv`` is the
@@ -26,12 +28,17 @@ import importlib.util
 import sys
 import warnings
 
-__all__ = ["register_envs", "register_envs_lazily", "ENV_IDS", "SPEC_OPTIONS"]
+__all__ = ["register_envs", "register_envs_lazily", "ENV_IDS", "FLAT_ENV_IDS", "GOAL_ENV_IDS", "SPEC_OPTIONS"]
 
 ENV_IDS = {
     "jaxarm/Reach-v0": ("jaxarm.envs.reach:ReachEnv", "jaxarm.envs.vector:ReachVectorEnv"),
     "jaxarm/ReachGoal-v0": ("jaxarm.envs.reach:ReachGoalEnv", "jaxarm.envs.vector:ReachGoalVectorEnv"),
+    "jaxarm/Reach-v1": ("jaxarm.envs.reach:ReachEnvV1", "jaxarm.envs.vector:ReachVectorEnvV1"),
+    "jaxarm/ReachGoal-v1": ("jaxarm.envs.reach:ReachGoalEnvV1", "jaxarm.envs.vector:ReachGoalVectorEnvV1"),
 }
+#: The ids with the flat observation (the jitted trainers' task) and the goal-conditioned ones.
+FLAT_ENV_IDS = ("jaxarm/Reach-v0", "jaxarm/Reach-v1")
+GOAL_ENV_IDS = ("jaxarm/ReachGoal-v0", "jaxarm/ReachGoal-v1")
 
 #: Extra ``gymnasium.register`` options per id. ``gymnasium.make`` wraps an env in
 #: ``PassiveEnvChecker`` and ``OrderEnforcing`` by default, and Gymnasium 1.x wrappers no longer
@@ -42,6 +49,7 @@ ENV_IDS = {
 #: ``disable_env_checker=False`` passed to ``make`` still add their wrappers (and hide it again).
 SPEC_OPTIONS = {
     "jaxarm/ReachGoal-v0": {"order_enforce": False, "disable_env_checker": True},
+    "jaxarm/ReachGoal-v1": {"order_enforce": False, "disable_env_checker": True},
 }
 
 

@@ -42,6 +42,17 @@ Success ``||tip - target|| < success_threshold`` (0.05 m, FetchReach's conventio
 Termination: only when the simulator flags a diverged (non-finite) state; the state is
 then the last finite one, so observations stay finite. Truncation after ``horizon`` steps.
 
+Divergence penalty (``divergence_penalty=True``, the default of ``jaxarm/Reach-v1``): with a
+negative per-step reward, an episode that ends early by divergence would pay. With the penalty
+the per-step reward is floored at ``worst_reward = -distance_weight * distance_bound -
+action_weight * n`` (``distance_bound = 2 reach_bound``; the floor is active only where a
+prismatic joint is pushed far past its limit), and the step that diverges is rewarded
+``horizon * worst_reward``. Every reward is <= 0 and >= ``worst_reward``, so a diverging episode
+returns at most ``horizon * worst_reward``, no more than the worst return of any episode that
+does not diverge (``horizon`` rewards, each >= ``worst_reward``), and from any state diverging
+returns no more than any continuation (discounted or not: ``sum_j gamma^j r_j >= (horizon - k)
+worst_reward >= horizon * worst_reward`` for ``0 <= gamma <= 1``). ``worst_reward(params)``.
+
 Physics: ``substeps`` integrator steps of ``control_dt / substeps`` per control step
 (50 Hz control, 4 sub-steps by default), with ``jaxarm.sim.step``.
 
@@ -64,12 +75,13 @@ import numpy as np
 from jaxarm import controllers, sim
 from jaxarm.joint_ranges import joint_ranges
 from jaxarm.kinematics import end_effector_position, joint_placements
+from jaxarm.errors import short_repr
 from jaxarm.robot import Robot
 from jaxarm.structure import RobotStructure
 
 __all__ = ["EnvParams", "EnvState", "make_params", "reset", "step", "autoreset", "observation",
            "observation_size", "observation_slices", "goal_observation", "target_distance", "observation_bounds", "reach_bound",
-           "sampling_limits", "pack_step", "unpack_step", "STEP_OUTPUTS", "INFO_KEYS", "ACTION_MODES", "OBS_LAYOUT"]
+           "sampling_limits", "worst_reward", "pack_step", "unpack_step", "STEP_OUTPUTS", "INFO_KEYS", "ACTION_MODES", "OBS_LAYOUT"]
 
 ACTION_MODES = ("torque", "pd")
 OBS_LAYOUT = ("sin_q_revolute", "cos_q_revolute", "q_prismatic", "qd", "tip", "target", "tip_minus_target")
@@ -96,7 +108,9 @@ class EnvParams:
         horizon: steps per episode; control_dt: [s]; substeps; integrator; action_mode;
         limit_frequency: the simulator's joint-limit spring frequency [rad/s];
         dynamics: ``"fast"`` (the row form with ``structure`` folded) or ``"reference"``;
-        structure: the ``jaxarm.RobotStructure`` of the nominal robot (``"fast"`` only).
+        structure: the ``jaxarm.RobotStructure`` of the nominal robot (``"fast"`` only);
+        divergence_penalty: floor the per-step reward and penalise divergence (module docstring);
+        distance_bound: an upper bound on the tip-target distance [m] (``2 reach_bound``).
     """
 
     robot: Robot
@@ -120,6 +134,8 @@ class EnvParams:
     limit_frequency: float = 100.0
     dynamics: str = "fast"
     structure: RobotStructure | None = None
+    divergence_penalty: bool = False
+    distance_bound: float = float("inf")
 
 
 jax.tree_util.register_dataclass(
@@ -128,7 +144,7 @@ jax.tree_util.register_dataclass(
                  "mass_range", "inertia_range", "friction_range", "pd_frequency", "pd_damping",
                  "obs_low", "obs_high"],
     meta_fields=["horizon", "control_dt", "substeps", "integrator", "action_mode", "limit_frequency", "dynamics",
-                 "structure"],
+                 "structure", "divergence_penalty", "distance_bound"],
 )
 
 
@@ -153,9 +169,12 @@ jax.tree_util.register_dataclass(EnvState, data_fields=["sim", "robot", "target"
 
 
 def _range(name: str, value: Any) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={short_repr(value)}; expected [low, high] with 0 < low <= high") from None
     if arr.shape != (2,) or not np.all(np.isfinite(arr)) or arr[0] <= 0 or arr[1] < arr[0]:
-        raise ValueError(f"{name}={value!r}; expected [low, high] with 0 < low <= high")
+        raise ValueError(f"{name}={short_repr(value)}; expected [low, high] with 0 < low <= high")
     return arr
 
 
@@ -163,10 +182,16 @@ def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}={value!r}; expected a number") from None
+        raise ValueError(f"{name}={short_repr(value)}; expected a number") from None
     if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ValueError(f"{name}={value!r}; expected a finite number {'>= 0' if allow_zero else '> 0'}")
+        raise ValueError(f"{name}={short_repr(value)}; expected a finite number {'>= 0' if allow_zero else '> 0'}")
     return v
+
+
+def _count(name: str, value: Any, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}={short_repr(value)}; expected a positive int{what}")
+    return int(value)
 
 
 def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: float = 0.01,
@@ -174,7 +199,8 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
                 substeps: int = 4, integrator: str = "semi_implicit_euler", action_mode: str = "torque",
                 q_noise: float = 0.1, qd_noise: float = 0.1, mass_range=(1.0, 1.0),
                 inertia_range=(1.0, 1.0), friction_range=(1.0, 1.0), pd_frequency: float = 10.0,
-                pd_damping: float = 1.0, limit_frequency: float = 100.0, dynamics: str | None = None) -> EnvParams:
+                pd_damping: float = 1.0, limit_frequency: float = 100.0, dynamics: str | None = None,
+                divergence_penalty: bool = False) -> EnvParams:
     """Validated ``EnvParams`` (host-side checks; every error names the argument).
 
     Args:
@@ -190,27 +216,34 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
             ``"reference"`` (``jaxarm.dynamics``: Christoffel-free energy route, ``cho_solve``). Both are
             the same Lagrangian (tests tie them). Default ``None``: ``"fast"`` for every robot (a 7-DOF
             env step compiles in ~20 s and runs ~50x the reference path's speed; docs/envs.md).
+        divergence_penalty: floor the per-step reward at ``worst_reward`` and reward the step that
+            diverges ``horizon * worst_reward`` (module docstring; ``jaxarm/Reach-v1``'s default).
         Other arguments: see ``EnvParams``.
+
+    Raises:
+        TypeError: ``robot`` is not a ``jaxarm.Robot``.
+        ValueError: an argument is out of range; the message names it, echoes its value (cut with
+            ``reprlib``, ``jaxarm.errors.short_repr``) and says what was expected.
     """
     if not isinstance(robot, Robot):
         raise TypeError(f"robot must be a jaxarm.Robot; got {type(robot).__name__}")
-    if action_mode not in ACTION_MODES:
-        raise ValueError(f"action_mode={action_mode!r}; expected one of {list(ACTION_MODES)}")
-    if integrator not in sim.INTEGRATORS:
-        raise ValueError(f"integrator={integrator!r}; expected one of {list(sim.INTEGRATORS)}")
-    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"horizon={horizon!r}; expected a positive int (steps per episode)")
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise ValueError(f"substeps={substeps!r}; expected a positive int")
+    if not _hashable_in(action_mode, ACTION_MODES):
+        raise ValueError(f"action_mode={short_repr(action_mode)}; expected one of {list(ACTION_MODES)}")
+    if not _hashable_in(integrator, sim.INTEGRATORS):
+        raise ValueError(f"integrator={short_repr(integrator)}; expected one of {list(sim.INTEGRATORS)}")
+    horizon = _count("horizon", horizon, " (steps per episode)")
+    substeps = _count("substeps", substeps, " (physics steps per control step)")
+    if not isinstance(divergence_penalty, (bool, np.bool_)):
+        raise ValueError(f"divergence_penalty={short_repr(divergence_penalty)}; expected True or False")
     if action_mode == "torque" and not np.all(np.isfinite(np.asarray(robot.effort_limit))):
         raise ValueError(
             f"action_mode='torque' scales actions to effort limits, but robot {robot.name!r} has "
-            f"effort_limit={np.asarray(robot.effort_limit).tolist()}; give finite limits or use action_mode='pd'"
+            f"effort_limit={short_repr(np.asarray(robot.effort_limit))}; give finite limits or use action_mode='pd'"
         )
     if dynamics is None:
         dynamics = "fast"
-    if dynamics not in sim.DYNAMICS:
-        raise ValueError(f"dynamics={dynamics!r}; expected one of {list(sim.DYNAMICS)} or None")
+    if not _hashable_in(dynamics, sim.DYNAMICS):
+        raise ValueError(f"dynamics={short_repr(dynamics)}; expected one of {list(sim.DYNAMICS)} or None")
     dtype = robot.mass.dtype
     f = lambda v: jnp.asarray(v, dtype=dtype)
     obs_low, obs_high = observation_bounds(robot)
@@ -236,7 +269,20 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
         limit_frequency=_positive("limit_frequency", limit_frequency),
         dynamics=dynamics,
         structure=RobotStructure.of(robot) if dynamics == "fast" else None,
+        divergence_penalty=bool(divergence_penalty),
+        distance_bound=2.0 * reach_bound(robot) if divergence_penalty else float("inf"),
     )
+
+
+def _hashable_in(value: Any, options) -> bool:
+    """``value in options`` for option names; False (not TypeError) for unhashable or array values."""
+    return isinstance(value, str) and value in options
+
+
+def worst_reward(params: EnvParams) -> jax.Array:
+    """() the lowest per-step reward of a ``divergence_penalty`` task:
+    ``-distance_weight * distance_bound - action_weight * n`` (actions are clipped to [-1, 1])."""
+    return -params.distance_weight * params.distance_bound - params.action_weight * params.robot.dof
 
 
 def observation_size(robot: Robot) -> int:
@@ -435,6 +481,9 @@ def step(state: EnvState, action: jax.Array, params: EnvParams):
     action_cost = params.action_weight * jnp.sum(jnp.where(jnp.isfinite(a), a, 1.0) ** 2)
     reward = -params.distance_weight * distance - action_cost
     terminated = sim_next.diverged
+    if params.divergence_penalty:  # static: v0's program is unchanged
+        worst = worst_reward(params)
+        reward = jnp.where(terminated, params.horizon * worst, jnp.maximum(reward, worst))
     truncated = (steps >= params.horizon) & ~terminated
     next_state = EnvState(sim=sim_next, robot=state.robot, target=state.target, steps=steps)
     info = {

@@ -1,4 +1,5 @@
-"""Gymnasium adapters of the reach core: ``jaxarm/Reach-v0`` and ``jaxarm/ReachGoal-v0``.
+"""Gymnasium adapters of the reach core: ``jaxarm/Reach-v0``, ``jaxarm/ReachGoal-v0`` and their v1
+(``ReachEnvV1``, ``ReachGoalEnvV1``: divergence never pays).
 
 The adapter holds the current ``EnvState``, a PRNG key and two functions jitted once in
 ``__init__`` (Brax's GymWrapper idea); each ``step`` is one jitted call and one
@@ -27,7 +28,8 @@ from jaxarm.errors import ArgumentError, short_repr
 from jaxarm.model_io import load_robot
 from jaxarm.robot import Robot
 
-__all__ = ["ReachEnv", "ReachGoalEnv", "ResetNeededError", "resolve_robot", "make_core_params", "ENV_KWARGS"]
+__all__ = ["ReachEnv", "ReachGoalEnv", "ReachEnvV1", "ReachGoalEnvV1", "ResetNeededError", "resolve_robot",
+           "make_core_params", "env_defaults", "ENV_KWARGS", "ENV_KWARGS_V1"]
 
 
 class ResetNeededError(ArgumentError, RuntimeError, gym.error.ResetNeeded):
@@ -57,6 +59,11 @@ ENV_KWARGS = {
 }
 
 
+#: ``jaxarm/Reach-v1``'s kwargs and defaults: v0's, plus the divergence penalty
+#: (``jaxarm.envs.core``, "Divergence penalty").
+ENV_KWARGS_V1 = dict(ENV_KWARGS, divergence_penalty=True)
+
+
 def resolve_robot(robot: str | Path | Robot) -> Robot:
     """A ``Robot`` from a bundled name, a YAML path or a ``Robot``."""
     if isinstance(robot, Robot):
@@ -66,9 +73,34 @@ def resolve_robot(robot: str | Path | Robot) -> Robot:
     raise TypeError(f"robot={short_repr(robot)} ({type(robot).__name__}); expected a bundled name, a YAML path or a jaxarm.Robot")
 
 
+def env_defaults(env_id: str) -> dict[str, Any]:
+    """The kwargs (name -> default) that ``make_core_params`` takes for a registered env id, e.g.
+    ``"jaxarm/Reach-v1"`` (the ``jaxarm/`` prefix may be left out); a goal env's ``reward_type`` is
+    its own option, not one of these.
+
+    Raises:
+        ValueError: ``env_id`` is not one of ``jaxarm.envs.ENV_IDS``.
+    """
+    name = env_id if not isinstance(env_id, str) or env_id.startswith("jaxarm/") else f"jaxarm/{env_id}"
+    table = {"jaxarm/Reach-v0": ENV_KWARGS, "jaxarm/ReachGoal-v0": GOAL_CORE_KWARGS,
+             "jaxarm/Reach-v1": ENV_KWARGS_V1, "jaxarm/ReachGoal-v1": GOAL_CORE_KWARGS_V1}
+    if not isinstance(name, str) or name not in table:
+        raise ValueError(f"env_id={short_repr(env_id)}; expected one of {sorted(table)}")
+    return dict(table[name])
+
+
 def make_core_params(env_name: str, robot, kwargs: dict[str, Any], defaults: dict[str, Any] | None = None):
-    """Validate env kwargs (unknown names raise, listing the valid ones) and build ``EnvParams``."""
-    valid = dict(ENV_KWARGS if defaults is None else defaults)
+    """Validate env kwargs (unknown names raise, listing the valid ones) and build ``EnvParams``.
+
+    ``defaults`` (name -> default) are the valid kwargs; without them, those of ``env_name`` where it
+    is a registered env id (``env_defaults``), else ``Reach-v0``'s ``ENV_KWARGS``.
+    """
+    if defaults is None:
+        try:
+            defaults = env_defaults(env_name)
+        except ValueError:
+            defaults = ENV_KWARGS
+    valid = dict(defaults)
     unknown = sorted(set(kwargs) - set(valid))
     if unknown:
         hint = " (gymnasium.make's max_episode_steps wraps TimeLimit; the env's own horizon is `horizon`)" \
@@ -281,6 +313,9 @@ class ReachEnv(gym.Env):
 
 
 GOAL_KWARGS = dict(ENV_KWARGS, action_weight=0.0, reward_type="dense")
+GOAL_KWARGS_V1 = dict(ENV_KWARGS_V1, action_weight=0.0, reward_type="dense")
+GOAL_CORE_KWARGS = {k: v for k, v in GOAL_KWARGS.items() if k != "reward_type"}
+GOAL_CORE_KWARGS_V1 = {k: v for k, v in GOAL_KWARGS_V1.items() if k != "reward_type"}
 
 
 class ReachGoalEnv(ReachEnv):
@@ -303,18 +338,22 @@ class ReachGoalEnv(ReachEnv):
     * v0: first version (jaxarm 0.1).
     """
 
-    _defaults = GOAL_KWARGS
+    _defaults = GOAL_CORE_KWARGS
 
     def __init__(self, robot: str | Path | Robot = "rrpr", render_mode: str | None = None, **kwargs):
         reward_type = kwargs.pop("reward_type", "dense")
-        if reward_type not in ("dense", "sparse"):
-            raise ValueError(f"ReachGoalEnv: reward_type={short_repr(reward_type)}; expected 'dense' or 'sparse'")
+        if not isinstance(reward_type, str) or reward_type not in ("dense", "sparse"):
+            raise ValueError(f"{type(self).__name__}: reward_type={short_repr(reward_type)}; expected 'dense' or 'sparse'")
         self.reward_type = reward_type
-        self._defaults = {k: v for k, v in GOAL_KWARGS.items() if k != "reward_type"}
         super().__init__(robot, render_mode, **kwargs)
         self._distance_weight = float(self.params.distance_weight)
         self._threshold = float(self.params.success_threshold)
         self._uses_action_cost = float(self.params.action_weight) > 0.0
+        self._penalty = bool(self.params.divergence_penalty)
+        if self._penalty:  # worst_reward for this reward type (core.worst_reward is the dense one)
+            cost = float(self.params.action_weight) * self.robot.dof
+            self._distance_bound = float(self.params.distance_bound)
+            self._worst = -(self._distance_weight * self._distance_bound if reward_type == "dense" else 1.0) - cost
 
     def _make_observation_space(self):
         low, high = self._obs_bounds()
@@ -350,12 +389,25 @@ class ReachGoalEnv(ReachEnv):
         # Elementwise, not a reduction, so a batch and a single goal round identically.
         dist = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2])
         if self.reward_type == "dense":
-            reward = -self._distance_weight * dist
+            reward = -self._distance_weight * (np.minimum(dist, self._distance_bound) if self._penalty else dist)
         else:
             reward = -(dist >= self._threshold).astype(np.float64)
         if self._uses_action_cost:
             reward = reward - self._action_cost(info, reward.shape)
+        if self._penalty:
+            reward = np.where(self._diverged(info, reward.shape), self.params.horizon * self._worst,
+                              np.maximum(reward, self._worst))
         return reward
+
+    def _diverged(self, info, shape):
+        """``info["diverged"]`` per goal; False where the infos do not carry it (SB3's HER without
+        ``copy_info_dict=True`` passes empty dicts, so a relabelled diverged step loses its penalty)."""
+        if isinstance(info, dict):
+            return np.broadcast_to(np.asarray(info.get("diverged", False), dtype=bool), shape)
+        flags = [bool(i.get("diverged", False)) if isinstance(i, dict) else False
+                 for i in np.ravel(np.asarray(info, dtype=object))]
+        return np.asarray(flags, dtype=bool).reshape(shape) if len(flags) == int(np.prod(shape)) \
+            else np.zeros(shape, bool)
 
     def _action_cost(self, info, shape):
         try:
@@ -370,3 +422,36 @@ class ReachGoalEnv(ReachEnv):
                 "(use HerReplayBuffer(copy_info_dict=True) or action_weight=0)"
             ) from err
         return cost
+
+
+class ReachEnvV1(ReachEnv):
+    """``jaxarm/Reach-v1``: ``jaxarm/Reach-v0`` whose divergence never pays (``ENV_KWARGS_V1``).
+
+    ## Reward
+    As v0, floored at ``worst = -distance_weight * 2 reach_bound - action_weight * n``; the step on
+    which the simulated state diverges (which ends the episode) is rewarded ``horizon * worst``,
+    so a diverging episode returns no more than any episode that does not diverge
+    (``jaxarm.envs.core``, "Divergence penalty"). ``divergence_penalty=False`` gives v0's reward.
+
+    ## Version history
+    * v1: the divergence penalty.
+    * v0: first version (jaxarm 0.1).
+    """
+
+    _defaults = ENV_KWARGS_V1
+
+
+class ReachGoalEnvV1(ReachGoalEnv):
+    """``jaxarm/ReachGoal-v1``: ``jaxarm/ReachGoal-v0`` with ``jaxarm/Reach-v1``'s divergence penalty.
+
+    ``compute_reward`` floors the reward at the worst step reward of its ``reward_type``
+    (dense: ``-distance_weight * 2 reach_bound - action cost``; sparse: ``-1 - action cost``) and
+    gives ``horizon * worst`` where ``info["diverged"]``; infos without the key (SB3's
+    ``HerReplayBuffer`` unless ``copy_info_dict=True``) count as not diverged.
+
+    ## Version history
+    * v1: the divergence penalty.
+    * v0: first version (jaxarm 0.1).
+    """
+
+    _defaults = GOAL_CORE_KWARGS_V1

@@ -24,12 +24,14 @@ with optional_dependency("rl", "jaxarm.envs.sb3 (the stable-baselines3 VecEnv)")
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from jaxarm.envs import core
-from jaxarm.envs.reach import ReachEnv, ReachGoalEnv
+from jaxarm.errors import short_repr
+from jaxarm.envs.reach import ReachEnv, ReachEnvV1, ReachGoalEnv, ReachGoalEnvV1
 from jaxarm.envs.vector import JaxBatch, seeds_for
 
 __all__ = ["JaxVecEnv", "ENV_CLASSES"]
 
-ENV_CLASSES = {"jaxarm/Reach-v0": ReachEnv, "jaxarm/ReachGoal-v0": ReachGoalEnv}
+ENV_CLASSES = {"jaxarm/Reach-v0": ReachEnv, "jaxarm/ReachGoal-v0": ReachGoalEnv,
+               "jaxarm/Reach-v1": ReachEnvV1, "jaxarm/ReachGoal-v1": ReachGoalEnvV1}
 
 
 class JaxVecEnv(VecEnv):
@@ -37,16 +39,29 @@ class JaxVecEnv(VecEnv):
 
     Args:
         num_envs: batch size.
-        env_id: ``"jaxarm/Reach-v0"`` or ``"jaxarm/ReachGoal-v0"``.
+        env_id: one of ``ENV_CLASSES`` (``"jaxarm/Reach-v0"``, ``"jaxarm/Reach-v1"``, the goal envs).
         render_mode: None or ``"rgb_array"``.
         **env_kwargs: the env's kwargs (``robot=``, ``action_mode=``, ...).
+
+    The configuration comes from ``gymnasium.make(env_id, **env_kwargs)`` (its unwrapped env, the
+    never-stepped single env), so the batch is the registered env's task.
     """
 
     def __init__(self, num_envs: int, env_id: str = "jaxarm/Reach-v0", render_mode: str | None = None, **env_kwargs):
-        if env_id not in ENV_CLASSES:
-            raise ValueError(f"JaxVecEnv: env_id={env_id!r}; expected one of {list(ENV_CLASSES)}")
+        if not isinstance(env_id, str) or env_id not in ENV_CLASSES:
+            raise ValueError(f"JaxVecEnv: env_id={short_repr(env_id)}; expected one of {list(ENV_CLASSES)}")
+        import gymnasium
+
+        from jaxarm.envs import register_envs
+
+        register_envs()
+        own = sorted({"max_episode_steps", "disable_env_checker"} & set(env_kwargs))
+        if own:  # gymnasium.make's own options: they would wrap the env, and the batch would ignore them
+            raise TypeError(f"JaxVecEnv: {own} are options of gymnasium.make's wrappers, not of {env_id}; "
+                            "the env's own horizon is `horizon`")
         self.env_id = env_id
-        self.single_env = ENV_CLASSES[env_id](render_mode=render_mode, **env_kwargs)
+        self.single_env = gymnasium.make(env_id, render_mode=render_mode, disable_env_checker=True,
+                                         **env_kwargs).unwrapped
         self.batch = JaxBatch(num_envs, self.single_env.params)
         self._goal = isinstance(self.single_env, ReachGoalEnv)
         self._actions = None

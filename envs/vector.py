@@ -1,6 +1,7 @@
 """Native JAX-batched Gymnasium vector envs (the ``vector_entry_point`` of the reach envs).
 
-``gymnasium.make_vec("jaxarm/Reach-v0", num_envs=N)`` returns a ``ReachVectorEnv``: the
+``gymnasium.make_vec("jaxarm/Reach-v0", num_envs=N)`` returns a ``ReachVectorEnv`` (``Reach-v1``: a
+``ReachVectorEnvV1``; the goal envs likewise): the
 whole batch advances in one jitted call (vmap of ``core.step`` plus the autoreset) and one
 device->host transfer per step. Autoreset is ``AutoresetMode.SAME_STEP``: an env whose
 episode ended in this step is reset inside the same call, with ``jnp.where`` on fixed
@@ -37,10 +38,11 @@ with optional_dependency("envs", "jaxarm.envs.vector"):
 
 from jaxarm import sim
 from jaxarm.envs import core
-from jaxarm.envs.reach import ReachEnv, ReachGoalEnv
+from jaxarm.envs.reach import ReachEnv, ReachEnvV1, ReachGoalEnv, ReachGoalEnvV1
 from jaxarm.robot import Robot
 
-__all__ = ["JaxBatch", "ReachVectorEnv", "ReachGoalVectorEnv", "TRACE_COUNTS", "INFO_KEYS"]
+__all__ = ["JaxBatch", "ReachVectorEnv", "ReachGoalVectorEnv", "ReachVectorEnvV1", "ReachGoalVectorEnvV1",
+           "TRACE_COUNTS", "INFO_KEYS"]
 
 INFO_KEYS = core.INFO_KEYS
 # Incremented at trace time (a Python side effect runs only when JAX traces), so tests can
@@ -225,3 +227,15 @@ class ReachGoalVectorEnv(ReachVectorEnv):
     def compute_reward(self, achieved_goal, desired_goal, info):
         """Batched goal reward (``ReachGoalEnv.compute_reward``)."""
         return self.single_env.compute_reward(achieved_goal, desired_goal, info)
+
+
+class ReachVectorEnvV1(ReachVectorEnv):
+    """``num_envs`` copies of ``jaxarm/Reach-v1`` batched in JAX (same kwargs as ``ReachEnvV1``)."""
+
+    _single_cls = ReachEnvV1
+
+
+class ReachGoalVectorEnvV1(ReachGoalVectorEnv):
+    """``num_envs`` copies of ``jaxarm/ReachGoal-v1`` batched in JAX (same kwargs as ``ReachGoalEnvV1``)."""
+
+    _single_cls = ReachGoalEnvV1
