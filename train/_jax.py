@@ -36,12 +36,12 @@ def _float32(tree):
 
 
 def make_task(config: dict) -> core.EnvParams:
-    """The config's ``EnvParams`` in float32 (the trainers' dtype, whatever JAX's x64 flag says)."""
+    """The config's ``EnvParams`` (its ``env_id``'s defaults) in float32 (the trainers' dtype, whatever JAX's x64 flag says)."""
     from jaxarm.envs.reach import make_core_params
 
     kwargs = dict(config["env_kwargs"])
     robot = kwargs.pop("robot", "rrpr")
-    return _float32(make_core_params("Reach-v0", robot, kwargs))
+    return _float32(make_core_params(config.get("env_id", "jaxarm/Reach-v0"), robot, kwargs))
 
 
 def _randomised(params: core.EnvParams) -> bool:

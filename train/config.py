@@ -29,6 +29,7 @@ import copy
 from pathlib import Path
 from typing import Any
 
+from jaxarm.envs import ENV_IDS as _ENV_IDS, FLAT_ENV_IDS, GOAL_ENV_IDS
 from jaxarm.errors import ConfigError, short_repr
 
 __all__ = ["DEFAULTS", "load_config", "apply_overrides", "validate", "with_defaults", "ConfigError", "ALGOS", "ENV_IDS"]
@@ -108,7 +109,7 @@ def apply_overrides(config: dict, overrides: list[str]) -> dict:
     return config
 
 
-ENV_IDS = ("jaxarm/Reach-v0", "jaxarm/ReachGoal-v0")
+ENV_IDS = tuple(_ENV_IDS)  # jaxarm/Reach-v0, jaxarm/ReachGoal-v0 and their v1
 # Keys jaxarm-train passes to the SB3/SBX constructor itself (algo_kwargs may not set them).
 _SET_BY_TRAINER = ("policy", "env", "seed", "verbose", "tensorboard_log", "device")
 # Options of jaxarm-train's SB3 backend that are not constructor arguments (train/sb3.py).
@@ -214,14 +215,14 @@ def validate(config: dict) -> dict:
     if config["her"] and config["algo"] not in ("SAC", "TD3", "sbx.SAC", "sbx.TQC", "sbx.CrossQ", "sbx.TD3"):
         raise ConfigError(f"her=true needs an off-policy SB3/SBX algo (SAC, TD3, sbx.SAC, ...), not {config['algo']!r}")
     if config["algo"] in JAX_ALGOS:
-        if config["env_id"] != "jaxarm/Reach-v0":
-            raise ConfigError(f"algo={config['algo']!r} trains on the flat task; env_id must be 'jaxarm/Reach-v0', "
+        if config["env_id"] not in FLAT_ENV_IDS:
+            raise ConfigError(f"algo={config['algo']!r} trains on the flat task; env_id must be one of {list(FLAT_ENV_IDS)}, "
                               f"got {config['env_id']!r}")
         from jaxarm.train.run import backend
 
         config["algo_kwargs"] = backend(config).validate_kwargs(config)
-    if config["her"] and config["env_id"] != "jaxarm/ReachGoal-v0":
-        raise ConfigError(f"her=true needs env_id='jaxarm/ReachGoal-v0'; got {config['env_id']!r}")
+    if config["her"] and config["env_id"] not in GOAL_ENV_IDS:
+        raise ConfigError(f"her=true needs env_id in {list(GOAL_ENV_IDS)}; got {config['env_id']!r}")
     _check_env_kwargs(config)
     if config["algo"] not in JAX_ALGOS:
         _check_sb3_options(config)
@@ -231,16 +232,15 @@ def validate(config: dict) -> dict:
 def _check_env_kwargs(config: dict) -> None:
     """env_kwargs checked on the host before a run folder exists (no env built, nothing compiled):
     ``action_mode: pdd`` is a ConfigError with the env's own message, not a traceback."""
-    from jaxarm.envs.reach import ENV_KWARGS, GOAL_KWARGS, make_core_params
+    from jaxarm.envs.reach import env_defaults, make_core_params
 
     kwargs = dict(config["env_kwargs"])
     robot = kwargs.pop("robot", "rrpr")
-    defaults = ENV_KWARGS
-    if config["env_id"] == "jaxarm/ReachGoal-v0":
+    defaults = env_defaults(config["env_id"])  # the id's own kwargs (v1 adds divergence_penalty, ...)
+    if config["env_id"] in GOAL_ENV_IDS:
         reward_type = kwargs.pop("reward_type", "dense")
         if reward_type not in ("dense", "sparse"):
             raise ConfigError(f"env_kwargs.reward_type={short_repr(reward_type)}; expected 'dense' or 'sparse'")
-        defaults = {k: v for k, v in GOAL_KWARGS.items() if k != "reward_type"}
     try:
         make_core_params(config["env_id"], robot, kwargs, defaults)
     except (TypeError, ValueError) as err:  # RobotSpecError is a ValueError
