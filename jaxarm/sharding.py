@@ -3,9 +3,11 @@
 Each arm is independent, so the simulator is embarrassingly parallel: put the leading
 batch axis of states (and of per-arm robots, if any) on a 1-D device mesh and let XLA's
 SPMD partitioner split the vmapped rollout; no collective is needed and the results are
-bit-identical to one device. The same code runs multi-host: call
+bit-identical to one device. The same code runs over several processes (hosts): call
 ``jax.distributed.initialize()`` on every process first, then ``batch_mesh()`` spans
-``jax.devices()`` of all hosts (see docs/simulator.md).
+``jax.devices()`` of all of them, every process calls ``sharded_rollout`` with the same (whole)
+inputs, computes the rows of its own devices, and ``to_host`` gathers the result
+(tests/test_multiprocess.py; docs/scaling.md).
 
 Reference: JAX "Distributed arrays and automatic parallelization",
 https://docs.jax.dev/en/latest/notebooks/Distributed_arrays_and_automatic_parallelization.html
@@ -20,7 +22,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxarm import sim
 from jaxarm.robot import Robot
 
-__all__ = ["BATCH_AXIS", "batch_mesh", "batch_sharding", "shard_batch", "sharded_rollout"]
+__all__ = ["BATCH_AXIS", "batch_mesh", "batch_sharding", "shard_batch", "sharded_rollout", "place", "to_host"]
 
 BATCH_AXIS = "batch"
 
@@ -51,6 +53,45 @@ def shard_batch(tree, mesh: Mesh, axis: int = 0):
     return jax.device_put(tree, batch_sharding(mesh, axis))
 
 
+def place(tree, shardings):
+    """Global arrays from host values that every process holds whole: leaf ``x`` becomes an array
+    with sharding ``s`` (``shardings`` a matching pytree, or one sharding for every leaf) whose shards
+    on this process's devices are cut from ``x``.
+
+    ``jax.make_array_from_callback`` builds them, so nothing is sent between processes; in one
+    process it is ``jax.device_put``.
+    """
+    if not isinstance(shardings, jax.sharding.Sharding):
+        return jax.tree.map(lambda x, s: _place_leaf(x, s), tree, shardings)
+    return jax.tree.map(lambda x: _place_leaf(x, shardings), tree)
+
+
+def _place_leaf(x, sharding):
+    if sharding.is_fully_addressable:
+        return jax.device_put(x, sharding)
+    host = np.asarray(x)
+    return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+
+def to_host(tree):
+    """Every leaf as a numpy array of its global shape, on every process.
+
+    Arrays split over other processes' devices are gathered (``process_allgather``, a collective:
+    every process must call ``to_host`` at the same point); arrays this process holds whole
+    (one process, or replicated) are copied without communication.
+    """
+    from jax.experimental import multihost_utils
+
+    def leaf(x):
+        if not isinstance(x, jax.Array) or x.is_fully_addressable:
+            return np.asarray(jax.device_get(x))
+        if x.is_fully_replicated:
+            return np.asarray(x.addressable_data(0))
+        return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+    return jax.tree.map(leaf, tree)
+
+
 def sharded_rollout(robot: Robot, states: sim.SimState, taus: jax.Array, dt: float, mesh: Mesh, *,
                     per_arm_robot: bool = False, simulator=None, keep_trajectory: bool = True, **options):
     """Open-loop rollout of a batch of arms split across the mesh: ``batched_rollout`` on sharded inputs.
@@ -75,7 +116,8 @@ def sharded_rollout(robot: Robot, states: sim.SimState, taus: jax.Array, dt: flo
 
     Returns:
         (final_states, trajectory) as ``batched_rollout``: q, qd (B, n) / (B, T, n), t, diverged (B,) /
-        (B, T), split on the batch axis (axis 0).
+        (B, T), split on the batch axis (axis 0). Over several processes each holds the rows of its
+        own devices; ``to_host`` gathers them.
     """
     from jaxarm.simulator import Simulator
 

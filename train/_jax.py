@@ -27,7 +27,7 @@ from jaxarm import sim
 from jaxarm.envs import core
 
 __all__ = ["make_task", "BatchTask", "mlp_init", "mlp_apply", "obs_stats_init", "obs_stats_update",
-           "normalize", "save_tree", "load_tree", "TrainLog", "HeldOut"]
+           "normalize", "constrain", "save_tree", "load_tree", "TrainLog", "HeldOut"]
 
 
 def _float32(tree):
@@ -151,6 +151,17 @@ def normalize(stats, obs, clip: float = 10.0):
     return jnp.clip((obs - lead(stats["mean"], obs)) / lead(jnp.sqrt(stats["var"] + 1e-8), obs), -clip, clip)
 
 
+def constrain(tree, mesh, axis: int = 0):
+    """``tree``'s leaves constrained to be split on ``axis`` over ``mesh``'s batch axis inside jit
+    (``jax.lax.with_sharding_constraint``); unchanged when ``mesh`` is None (one device). Under
+    ``vmap`` the mapped axis stays whole on every device."""
+    if mesh is None:
+        return tree
+    from jaxarm.sharding import batch_sharding
+
+    return jax.lax.with_sharding_constraint(tree, batch_sharding(mesh, axis))
+
+
 # --- held-out evaluation inside jit ---
 
 class HeldOut:
@@ -164,6 +175,8 @@ class HeldOut:
         self.task = task
         self.keys = jnp.stack([jax.random.PRNGKey(seed + i) for i in range(n_targets)])
         self._run = jax.jit(self._distances, static_argnums=0, compiler_options=sim.FAST_MATH)
+        self._run_many = jax.jit(jax.vmap(self._distances, in_axes=(None, 0)), static_argnums=0,
+                                 compiler_options=sim.FAST_MATH)
 
     def _distances(self, policy, policy_params):
         _, states, obs = self.task.reset_keys(self.keys)
@@ -178,10 +191,19 @@ class HeldOut:
 
     def __call__(self, policy, policy_params) -> dict:
         """``summary`` of the final distances (``jaxarm.train.evaluate.summary``)."""
+        from jaxarm.sharding import to_host
         from jaxarm.train.evaluate import summary
 
-        d = np.asarray(self._run(policy, policy_params))
+        d = to_host(self._run(policy, policy_params))
         return summary(d, float(self.task.params.success_threshold))
+
+    def many(self, policy, stacked_params) -> list[dict]:
+        """``summary`` of each of a (S, ...) stack of policy parameters (seeds), in one vmapped jit."""
+        from jaxarm.sharding import to_host
+        from jaxarm.train.evaluate import summary
+
+        d = to_host(self._run_many(policy, stacked_params))
+        return [summary(row, float(self.task.params.success_threshold)) for row in d]
 
 
 # --- files ---

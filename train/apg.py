@@ -32,7 +32,7 @@ import jax.numpy as jnp
 from jaxarm import sim
 from jaxarm._xla import ONE_OFF
 from jaxarm.train import _jax
-from jaxarm.train.jax_ppo import ACTIVATIONS, run_loop
+from jaxarm.train.jax_ppo import ACTIVATIONS
 
 __all__ = ["DEFAULTS", "validate_kwargs", "train", "load_policy", "check_checkpoint", "APG", "MODEL_SUFFIX"]
 
@@ -75,12 +75,21 @@ def validate_kwargs(config: dict) -> dict:
 
 
 class APG:
-    """The jitted APG of one config: ``init(key) -> state``, ``update(state) -> (state, metrics)``."""
+    """The jitted APG of one config: ``init(key) -> state``, ``update(state) -> (state, metrics)``.
 
-    def __init__(self, config: dict):
+    The state holds no env axis (each update resets fresh episodes), so ``ENV_LEAVES`` is empty;
+    with an "env" ``layout`` the episodes' reset keys are constrained to be split over the mesh, and
+    the rollout and its backward pass run on each device's share of the envs.
+    """
+
+    ENV_LEAVES = ()
+
+    def __init__(self, config: dict, layout=None):
         import optax
 
         self.config = config
+        self.layout = layout
+        self.mesh = None if layout is None else layout.env_mesh
         self.kw = kw = dict(config["algo_kwargs"])
         self.task = _jax.BatchTask(_jax.make_task(config))
         self.n_envs = int(config["n_envs"])
@@ -132,7 +141,7 @@ class APG:
         import optax
 
         key, k = jax.random.split(state["key"])
-        keys = jax.random.split(k, self.n_envs)
+        keys = _jax.constrain(jax.random.split(k, self.n_envs), self.mesh, axis=0)
         stats = state["obs_stats"]
         (loss, (final_d, all_obs)), grads = jax.value_and_grad(self.rollout_loss, has_aux=True)(state["actor"], stats, keys)
         gnorm = optax.tree.norm(grads)
@@ -154,10 +163,16 @@ def load_policy(path, config: dict):
 
 
 def check_checkpoint(path, config: dict) -> None:
-    """Raise ``CheckpointError`` unless ``path`` holds this config's training state (read, not used)."""
-    _jax.load_tree(path, jax.eval_shape(APG(config).init, jax.random.PRNGKey(0)))
+    """Raise ``CheckpointError`` unless ``path`` holds this config's training state (read, not used;
+    stacked over seeds when ``seeds > 1``)."""
+    from jaxarm.train.seeds import state_like
+
+    _jax.load_tree(path, state_like(APG(config), int(config["seeds"])))
 
 
 def train(folder) -> None:
-    """Train (or resume) ``folder``'s run to ``total_timesteps`` (a ``RunFolder``)."""
-    run_loop(folder, APG(folder.config))
+    """Train (or resume) ``folder``'s run to ``total_timesteps`` (a ``RunFolder``): ``config["seeds"]``
+    seeds in one program, over every device of every process (train/seeds.py)."""
+    from jaxarm.train import seeds
+
+    seeds.run(folder, APG(folder.config, seeds.layout(folder.config)))

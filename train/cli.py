@@ -3,6 +3,12 @@
 ``python -m jaxarm.train`` is ``jaxarm-train``. A mistaken input (a config, an override, a damaged
 or conflicting run folder) prints one line ``jaxarm-train: error: ...`` and exits 2; any other
 failure prints one line and exits 1. ``--debug`` shows the traceback instead.
+
+``seeds=N`` trains N seeds of the jitted backends in one program (train/seeds.py). One command per
+process trains over several processes and hosts: with ``JAX_COORDINATOR_ADDRESS``,
+``JAX_NUM_PROCESSES`` and ``JAX_PROCESS_ID`` set, or with ``--distributed`` on a cluster JAX
+recognises (SLURM, Open MPI, ...), ``jax.distributed.initialize`` runs first (train/distributed.py,
+docs/scaling.md).
 """
 
 from __future__ import annotations
@@ -53,13 +59,19 @@ def main(argv: list[str] | None = None) -> int:
                         help="continue the run in the config's run_dir from its checkpoint; the config must "
                              "match the saved one except for a larger total_timesteps, progress_bar, "
                              "gif_episodes and torch_threads (runs the checkpoint's pickled code: see below)")
+    parser.add_argument("--distributed", action="store_true",
+                        help="one process of a multi-process run: jax.distributed.initialize() with JAX's cluster "
+                             "auto-detection (SLURM, Open MPI, ...); implied by JAX_COORDINATOR_ADDRESS, "
+                             "JAX_NUM_PROCESSES, JAX_PROCESS_ID (docs/scaling.md)")
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     args = parser.parse_args(argv)
 
     from jaxarm.train.config import load_config
+    from jaxarm.train.distributed import initialize
     from jaxarm.train.run import train
 
     try:
+        initialize(force=args.distributed)  # before anything starts JAX's backend
         config = load_config(args.config, args.overrides)
         train(config, resume=args.resume)
     except _input_errors() as err:

@@ -10,6 +10,8 @@ A config (see ``configs/*.yaml``)::
     n_envs: 32
     total_timesteps: 500000
     seed: 0
+    seeds: 1                       # jitted backends: train seeds seed ... seed + seeds - 1 in one vmapped program
+                                   # (run_dir/seed_K/ each, summary.json; train/seeds.py)
     algo_kwargs: {...}             # passed to the SB3/SBX constructor; the jitted backends' own options
     her: false                     # true: HerReplayBuffer (ReachGoal-v0, off-policy algos)
     her_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}
@@ -48,6 +50,7 @@ DEFAULTS: dict[str, Any] = {
     "n_envs": 16,
     "total_timesteps": 100_000,
     "seed": 0,
+    "seeds": 1,
     "algo_kwargs": {},
     "her": False,
     "her_kwargs": {"n_sampled_goal": 4, "goal_selection_strategy": "future"},
@@ -201,6 +204,11 @@ def validate(config: dict) -> dict:
     for key in ("n_envs", "total_timesteps", "eval_freq", "checkpoint_freq", "n_eval_targets", "torch_threads"):
         _int(config, key, 1)
     _int(config, "seed", 0)
+    _int(config, "seeds", 1)
+    if config["seeds"] > 1 and config["algo"] not in JAX_ALGOS:
+        raise ConfigError(f"seeds={config['seeds']} trains seeds in one vmapped program, which only the jitted "
+                          f"backends {list(JAX_ALGOS)} do; algo={config['algo']!r}: run one seed per process "
+                          "(seed=0, seed=1, ...) instead")
     _int(config, "gif_episodes", 0)
     for key in ("her", "progress_bar"):
         if not isinstance(config[key], bool):

@@ -107,13 +107,22 @@ class PPO:
     """The jitted PPO of one config: ``init(key) -> state``, ``update(state) -> (state, metrics)``.
 
     ``state`` is a dict pytree (networks, optimiser, observation statistics, the envs' keys, states,
-    observations and running returns, the PRNG key), saved whole as the checkpoint.
+    observations and running returns, the PRNG key), saved whole as the checkpoint; the entries
+    named in ``ENV_LEAVES`` carry the (n_envs,) axis that a mesh splits.
+
+    ``layout`` (``jaxarm.train.seeds.layout``; default one device): with an "env" split, each
+    update's shuffled minibatches are constrained to stay split over the mesh's devices, so every
+    device computes the gradient of its share of the samples and ``jit`` all-reduces them.
     """
 
-    def __init__(self, config: dict):
+    ENV_LEAVES = ("env_keys", "env_states", "obs", "ep_return")
+
+    def __init__(self, config: dict, layout=None):
         import optax
 
         self.config = config
+        self.layout = layout
+        self.mesh = None if layout is None else layout.env_mesh
         self.kw = kw = dict(config["algo_kwargs"])
         self.task = _jax.BatchTask(_jax.make_task(config))
         self.n_envs = int(config["n_envs"])
@@ -214,6 +223,7 @@ class PPO:
         def epoch(carry, k):
             perm = _shuffle(k, self.per_update)
             mbs = jax.tree.map(lambda x: x[perm].reshape((kw["n_minibatches"], -1) + x.shape[1:]), batch)
+            mbs = _jax.constrain(mbs, self.mesh, axis=1)  # split each minibatch over the mesh (if any)
             return jax.lax.scan(minibatch, carry, mbs)
 
         key, k_ep = jax.random.split(key)
@@ -238,68 +248,23 @@ def load_policy(path, config: dict):
 
 
 def check_checkpoint(path, config: dict) -> None:
-    """Raise ``CheckpointError`` unless ``path`` holds this config's training state (read, not used)."""
-    _jax.load_tree(path, jax.eval_shape(PPO(config).init, jax.random.PRNGKey(0)))
+    """Raise ``CheckpointError`` unless ``path`` holds this config's training state (read, not used;
+    stacked over seeds when ``seeds > 1``)."""
+    from jaxarm.train.seeds import state_like
+
+    _jax.load_tree(path, state_like(PPO(config), int(config["seeds"])))
 
 
 def train(folder) -> None:
-    """Train (or resume) ``folder``'s run to ``total_timesteps`` (a ``RunFolder``)."""
-    run_loop(folder, PPO(folder.config))
+    """Train (or resume) ``folder``'s run to ``total_timesteps`` (a ``RunFolder``): ``config["seeds"]``
+    seeds in one program, over every device of every process (train/seeds.py)."""
+    from jaxarm.train import seeds
+
+    seeds.run(folder, PPO(folder.config, seeds.layout(folder.config)))
 
 
 def run_loop(folder, agent) -> None:
-    """The host loop of a jitted agent: updates, logs, held-out evaluations, checkpoints.
+    """The host loop of a jitted agent (``jaxarm.train.seeds.run``)."""
+    from jaxarm.train import seeds
 
-    ``agent`` has ``init``, ``update`` (jitted), ``policy_params``, ``policy``, ``per_update`` and
-    ``n_updates``; ``folder`` is the ``RunFolder``.
-    """
-    from jaxarm.train.evaluate import HELD_OUT_SEED
-
-    config, run_dir = folder.config, folder.path
-    ckpt, per = run_dir / "checkpoint.npz", agent.per_update
-    if folder.resumed:
-        state = _jax.load_tree(ckpt, jax.eval_shape(agent.init, jax.random.PRNGKey(0)))
-    else:
-        state = agent.init(jax.random.PRNGKey(int(config["seed"])))
-    done_updates = int(folder.progress["num_timesteps"]) // per
-    log = _jax.TrainLog(run_dir, done_updates * per)
-    heldout = _jax.HeldOut(agent.task, int(config["n_eval_targets"]), HELD_OUT_SEED)
-    # The next multiples of the frequencies, so a resumed run keeps the uninterrupted schedule.
-    next_eval = (done_updates * per // config["eval_freq"] + 1) * config["eval_freq"]
-    next_ckpt = (done_updates * per // config["checkpoint_freq"] + 1) * config["checkpoint_freq"]
-
-    def evaluate(steps):
-        pp = agent.policy_params(state)
-        res = heldout(agent.policy, pp)
-        entry = folder.record_eval(steps, res, lambda: _jax.save_tree(run_dir / "best_model.npz", pp))
-        folder.scalars(steps, {"eval/success_rate": entry["success_rate"], "eval/distance_mean": entry["distance_mean"]})
-
-    def checkpoint(steps):
-        _jax.save_tree(ckpt, state)
-        log.flush()
-        folder.write_progress(steps)
-
-    try:
-        while done_updates < agent.n_updates:
-            state, metrics = agent.update(state)
-            done_updates += 1
-            steps = done_updates * per
-            m = {k: float(v) for k, v in jax.device_get(metrics).items()}
-            wall = folder.wall()
-            if m["episodes"] > 0:  # updates in which no episode ended have no episode statistics
-                log.add(steps, wall, m["episode_success"], m["episode_return"])
-            folder.scalars(steps, {f"train/{k}": v for k, v in m.items()} | {"time/wall_s": wall,
-                                                                             "time/env_steps_per_s": steps / max(wall, 1e-9)})
-            if steps >= next_eval:
-                next_eval = (steps // config["eval_freq"] + 1) * config["eval_freq"]
-                evaluate(steps)
-            if steps >= next_ckpt and done_updates < agent.n_updates:
-                next_ckpt = (steps // config["checkpoint_freq"] + 1) * config["checkpoint_freq"]
-                checkpoint(steps)
-        steps = agent.n_updates * per
-        if not folder.evals or folder.evals[-1]["timesteps"] != steps:
-            evaluate(steps)
-        checkpoint(steps)
-        _jax.save_tree(run_dir / "final_model.npz", agent.policy_params(state))
-    finally:
-        log.close()
+    seeds.run(folder, agent)

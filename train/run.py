@@ -16,7 +16,10 @@ Run folder (``runs/<name>`` unless ``run_dir`` is set)::
     learning_curve.png     training success / return and held-out success vs env steps
     policy.gif             the best model reaching held-out targets
 
-``*`` is ``zip`` for SB3/SBX and ``npz`` for the jitted backends (``BACKENDS``).
+``*`` is ``zip`` for SB3/SBX and ``npz`` for the jitted backends (``BACKENDS``). A run of the
+jitted backends with ``seeds: N > 1`` keeps the config, progress and (stacked) checkpoint here and
+one such folder per seed in ``seed_K/``, with ``summary.json`` and ``success_vs_wall_time.png``
+(train/seeds.py). Over several processes (``jax.distributed``) only process 0 writes.
 
 Resume: ``train(config, resume=True)`` continues from the checkpoint and stops at the config's
 ``total_timesteps`` exactly where an uninterrupted run stops (each backend documents its
@@ -148,8 +151,17 @@ def _read_evaluations(path: Path) -> list:
     return evals
 
 
+def _config_text(config: dict) -> str:
+    # seeds: 1 (the default) is left out, so a one-seed run writes the config.yaml it always wrote.
+    saved = {k: v for k, v in config.items() if not (k == "seeds" and v == 1)}
+    return yaml.safe_dump(saved, sort_keys=False)
+
+
 class RunFolder:
     """The run folder of one start or resume: config, progress, evaluations, wall clock, tensorboard.
+
+    Over several processes every process builds it (each reads a resumed run's files, so ``run_dir``
+    must be on a filesystem they share) and only process 0 (``writer``) writes anything.
 
     Args:
         config: the validated config.
@@ -168,7 +180,10 @@ class RunFolder:
 
     def __init__(self, config: dict, resume: bool = False):
         from jaxarm.errors import CheckpointError, ConfigError
+        from jaxarm.train.distributed import is_writer
 
+        self.writer = is_writer()
+        self.label = "eval"
         run_dir = Path(config["run_dir"] or Path("runs") / config["name"])
         if run_dir.exists() and not run_dir.is_dir():
             raise ConfigError(f"run_dir={str(run_dir)!r} is a file; expected a folder (new or a run's)")
@@ -211,7 +226,8 @@ class RunFolder:
                 raise RunExistsError(f"{run_dir} already holds a run; pass --resume to continue it or set run_dir=...")
             self._new_entries_of = set(os.listdir(run_dir)) if run_dir.exists() else None
             self._created = not run_dir.exists()
-            run_dir.mkdir(parents=True, exist_ok=True)
+            if self.writer:
+                run_dir.mkdir(parents=True, exist_ok=True)
             config = dict(config, run_dir=str(run_dir))
             progress = {"num_timesteps": 0, "wall_time_s": 0.0, "segments": []}
             evals = []
@@ -224,9 +240,34 @@ class RunFolder:
         self.progress = progress
         # Evaluations past the checkpoint (a killed run) are redone by the resumed run.
         self.evals = [e for e in evals if e["timesteps"] <= progress["num_timesteps"]]
-        _atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(config, sort_keys=False))
+        if self.writer:
+            _atomic_write_text(run_dir / "config.yaml", _config_text(config))
         self.t_start = time.time()
         self._tb = None
+
+    def member(self, k: int) -> "RunFolder":
+        """The one-seed folder ``seed_K`` of seed ``config["seed"] + k`` of this multi-seed run.
+
+        It shares this run's wall clock and segments; its evaluations past this run's checkpoint
+        (a killed run) are dropped, like the run's own. Its ``config.yaml`` is the one-seed config of
+        that seed, so ``jaxarm-eval`` reads the folder as a run.
+        """
+        from jaxarm.errors import CheckpointError
+
+        path = self.path / f"seed_{k}"
+        m = object.__new__(RunFolder)
+        m.writer, m.label, m.path, m.resumed, m.segment = self.writer, f"eval seed {k}", path, self.resumed, self.segment
+        m.config = dict(self.config, seed=int(self.config["seed"]) + k, seeds=1, run_dir=str(path),
+                        name=f"{self.config.get('name') or self.path.name}/seed_{k}")
+        m.progress, m.t_start, m._tb, m._new_entries_of = dict(self.progress), self.t_start, None, None
+        evals = _read_evaluations(path / "evaluations.json") if self.resumed else []
+        if self.resumed and self.progress["num_timesteps"] and not evals:
+            raise CheckpointError(f"{path}: missing the evaluations of seed {k} of the run in {self.path}")
+        m.evals = [e for e in evals if e["timesteps"] <= self.progress["num_timesteps"]]
+        if self.writer:
+            path.mkdir(parents=True, exist_ok=True)
+            _atomic_write_text(path / "config.yaml", _config_text(m.config))
+        return m
 
     def discard_if_empty(self) -> bool:
         """Remove what this (new) run wrote when it failed before saving anything of value (no
@@ -253,6 +294,8 @@ class RunFolder:
 
     def write_progress(self, timesteps: int) -> None:
         """progress.json at a checkpoint (call after the checkpoint files are in place)."""
+        if not self.writer:
+            return
         state = dict(self.progress, num_timesteps=int(timesteps), wall_time_s=round(self.wall(), 1))
         _atomic_write_text(self.path / "progress.json", json.dumps(state, indent=1))
 
@@ -266,8 +309,10 @@ class RunFolder:
             save_best()
             entry["best"] = True
         self.evals.append(entry)
+        if not self.writer:
+            return entry
         _atomic_write_text(self.path / "evaluations.json", json.dumps(self.evals, indent=1))
-        print(f"[eval] steps {entry['timesteps']}  wall {entry['wall_time_s']:.0f}s  "
+        print(f"[{self.label}] steps {entry['timesteps']}  wall {entry['wall_time_s']:.0f}s  "
               f"success {entry['success_rate']:.3f}  mean distance {entry['distance_mean']:.4f} m", flush=True)
         return entry
 
@@ -277,6 +322,8 @@ class RunFolder:
         from tensorboard.compat.proto.summary_pb2 import Summary
         from tensorboard.summary.writer.event_file_writer import EventFileWriter
 
+        if not self.writer:
+            return
         if self._tb is None:
             self._tb = EventFileWriter(str(self.path / "tb" / f"segment_{self.segment}"))
         summary = Summary(value=[Summary.Value(tag=k, simple_value=float(v)) for k, v in values.items()])
@@ -300,6 +347,10 @@ def train(config: dict, resume: bool = False, verbose: bool = True) -> Path:
     finally:
         folder.close()
     run_dir, config = folder.path, folder.config
+    if not folder.writer:
+        return run_dir
+    if int(config["seeds"]) > 1:
+        return _finish_seeds(folder, verbose)
     result = write_eval(run_dir, config)
     plot_learning_curve(run_dir)
     if config["gif_episodes"]:
@@ -310,6 +361,31 @@ def train(config: dict, resume: bool = False, verbose: bool = True) -> Path:
               f"{result['train_wall_time_s']:.0f} s")
         gif = f"policy GIF: {run_dir / 'policy.gif'}\n" if config["gif_episodes"] else ""
         print(f"run folder: {run_dir}\nlearning curve: {run_dir / 'learning_curve.png'}\n{gif}eval: {run_dir / 'eval.json'}")
+    return run_dir
+
+
+def _finish_seeds(folder: RunFolder, verbose: bool) -> Path:
+    """A multi-seed run's outputs: every seed's eval.json and learning curve (GIF of the first
+    seed), then summary.json and success_vs_wall_time.png (train/seeds.py)."""
+    from jaxarm.train.seeds import plot_seeds, write_summary
+
+    run_dir, config = folder.path, folder.config
+    for k in range(int(config["seeds"])):
+        sub = run_dir / f"seed_{k}"
+        sub_config = dict(config, seed=int(config["seed"]) + k, seeds=1, run_dir=str(sub))
+        write_eval(sub, sub_config)
+        plot_learning_curve(sub)
+        if config["gif_episodes"] and k == 0:
+            write_gif(sub, sub_config, episodes=int(config["gif_episodes"]))
+    summary = write_summary(run_dir, config)
+    plot_seeds(run_dir, config)
+    if verbose:
+        s = summary["final_success_rate"]
+        print(f"{len(summary['seeds'])} seeds, held-out success of the final weights: mean {s['mean']:.1%}, "
+              f"std {s['std']:.1%}, min {s['min']:.1%}, max {s['max']:.1%} after {summary['train_timesteps_per_seed']} "
+              f"env steps each, {summary['train_wall_time_s']:.0f} s in all\n"
+              f"run folder: {run_dir}\nsummary: {run_dir / 'summary.json'}\n"
+              f"plot: {run_dir / 'success_vs_wall_time.png'}")
     return run_dir
 
 
