@@ -1,4 +1,4 @@
-"""The identify -> deploy loop (jaxarm.sysid.deploy) on a MuJoCo plant.
+"""The identify -> deploy loop (jaxarm.deploy) on a MuJoCo plant.
 
 References are MuJoCo's own compiled model (masses, mass matrix) and the plant's behaviour; the
 loop test checks the claim the loop exists for: the identified model tracks clearly better on
@@ -17,7 +17,7 @@ import jax  # noqa: E402
 import mujoco  # noqa: E402
 
 import jaxarm  # noqa: E402
-from jaxarm.sysid import deploy  # noqa: E402
+import jaxarm.deploy as deploy  # noqa: E402
 from jaxarm.sysid.parameters import is_physically_consistent, robot_to_theta  # noqa: E402
 
 FRACTION = 0.3
@@ -69,6 +69,19 @@ def test_config_rejects_unknown_keys():
         deploy.validate_config({})
 
 
+def test_every_deploy_config_validates():
+    """configs/deploy/*.yaml pass the schema (their sysid sections are validated when a loop runs)."""
+    import pathlib
+
+    import yaml
+
+    paths = sorted(pathlib.Path(__file__).resolve().parents[1].glob("configs/deploy/*.yaml"))
+    assert len(paths) >= 7
+    for path in paths:
+        cfg = deploy.validate_config(yaml.safe_load(path.read_text()))
+        assert cfg["robot"] and cfg["output"].startswith("runs/deploy/"), path
+
+
 SMALL = {
     "robot": "rrpr",
     "seed": 0,
@@ -107,7 +120,7 @@ def test_full_loop_on_rrpr(tmp_path):
 def test_low_rate_policies_separate_the_models_within_1_cm(tmp_path):
     """configs/deploy/rrpr_jax_ppo_10hz.yaml, training seed 0 (~8 min on 2 cores): moved from its model to
     the plant, the nominal model's 10 Hz policy loses far more targets within 1 cm than the identified
-    model's (2026-12-17, seeds 0 / 1 / 2: -20.5 / -27.5 / -43.0 points against -1.0 / -4.5 / -6.0)."""
+    model's (measured with seeds 0 / 1 / 2: -20.5 / -27.5 / -43.0 points against -1.0 / -4.5 / -6.0)."""
     import yaml
 
     config = yaml.safe_load(open("configs/deploy/rrpr_jax_ppo_10hz.yaml"))
@@ -181,5 +194,31 @@ def test_pool_transfer_gaps_over_loops(tmp_path, capsys):
     pooled = deploy.pool_transfer_gaps(results)
     np.testing.assert_allclose(pooled["nominal"]["success_change_tight"]["mean"], -0.20, rtol=1e-12)
     np.testing.assert_allclose(pooled["nominal"]["success_change_tight"]["se_between_loops"], 0.1 / np.sqrt(3), rtol=1e-12)
-    table = deploy._pool_table(pooled, folders)
+    table = deploy.report.pool_table(pooled, folders)
     assert "| nominal | -4.0 / -1.0 / -7.0 | -4.0 (1.7) | -20.0 / -10.0 / -30.0 | -20.0 (5.8) | +6.0 / +2.0 / +10.0 | +6.0 (2.3) |" in table
+
+
+def test_the_former_module_jaxarm_sysid_deploy_warns_and_still_works(tmp_path, capsys):
+    """``jaxarm.sysid.deploy`` (and ``python -m jaxarm.sysid.deploy``) is a deprecated alias of
+    ``jaxarm.deploy`` for one release."""
+    import importlib
+    import sys
+
+    sys.modules.pop("jaxarm.sysid.deploy", None)
+    with pytest.warns(DeprecationWarning, match=r"jaxarm\.sysid\.deploy is deprecated; use jaxarm\.deploy"):
+        old = importlib.import_module("jaxarm.sysid.deploy")
+    for name in deploy.__all__:
+        assert getattr(old, name) is getattr(deploy, name), name
+    assert old.main(["--pool", str(tmp_path / "missing")]) == 2
+    assert "jaxarm-deploy: error: --pool: no such results file" in capsys.readouterr().err
+
+
+def test_cli_config_errors_are_one_line_and_exit_2(tmp_path, capsys):
+    assert deploy.main([str(tmp_path / "none.yaml")]) == 2
+    assert capsys.readouterr().err.startswith("jaxarm-deploy: error: config ")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robot: rrpr\nplant: {timstep: 0.001}\n")
+    assert deploy.main([str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "plant: unknown key(s) ['timstep']" in err, err
+

@@ -65,13 +65,15 @@ def test_extras_are_the_helpers_extras_and_dev_has_them_all():
 def test_every_package_folder_is_installed():
     """``pip install .`` ships only the listed packages; an editable install would hide a missing one."""
     listed = set(_pyproject()["tool"]["setuptools"]["packages"])
-    mapping = {"jaxarm": "jaxarm", "envs": "jaxarm.envs", "train": "jaxarm.train"}
+    mapping = {"jaxarm": "jaxarm", "envs": "jaxarm.envs", "train": "jaxarm.train", "deploy": "jaxarm.deploy"}
     found = set()
     for top, name in mapping.items():
         for init in (ROOT / top).rglob("__init__.py"):
             rel = init.parent.relative_to(ROOT / top).parts
             found.add(".".join((name, *rel)))
-    assert {"jaxarm", "jaxarm.envs", "jaxarm.train", "jaxarm.sysid"} <= found
+    assert {"jaxarm", "jaxarm.envs", "jaxarm.train", "jaxarm.deploy", "jaxarm.sysid"} <= found
+    assert _pyproject()["tool"]["setuptools"]["package-dir"] == {
+        "jaxarm.envs": "envs", "jaxarm.train": "train", "jaxarm.deploy": "deploy"}
     assert found <= listed, f"not in [tool.setuptools] packages: {sorted(found - listed)}"
 
 
@@ -118,6 +120,70 @@ def test_sysid_simulations_benchmark_runs():
     rows = [[cell.strip() for cell in row] for row in rows if row and row[1].strip() in ("reference", "fast")]
     assert len(rows) == 6, run.stdout
     assert all(float(row[-1]) < 1e-9 for row in rows), run.stdout  # fast and reference positions agree
+
+
+# --- the core library does not import the applications ---------------------------------------
+
+APPLICATIONS = ("jaxarm.envs", "jaxarm.train", "jaxarm.deploy")
+# The only edges from the core to an application, each for a stated reason:
+ALLOWED_UPWARD = {
+    # `gymnasium.make("jaxarm/...")` after `import jaxarm`: the lazy registration hook (imports no Gymnasium)
+    "jaxarm/__init__.py": {"jaxarm.envs", "jaxarm.envs.register_envs_lazily"},
+    # the deprecated alias of jaxarm.deploy, for one release
+    "jaxarm/sysid/deploy.py": {"jaxarm.deploy", "jaxarm.deploy.*", "jaxarm.deploy.__all__", "jaxarm.deploy.cli",
+                               "jaxarm.deploy.cli.main"},
+}
+
+
+def _imported_names(path: Path) -> list[tuple[int, str]]:
+    """(line, dotted name) of every import in ``path``: module level, function-local, relative (resolved),
+    ``from X import y`` as ``X.y``, and ``importlib.import_module`` / ``__import__`` of a literal string."""
+    import ast
+
+    package = ".".join(("jaxarm", *path.parent.relative_to(ROOT / "jaxarm").parts))
+    names = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parent = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parent + ([base] if base else []))
+            names += [(node.lineno, base)] + [(node.lineno, f"{base}.{alias.name}") for alias in node.names]
+        elif isinstance(node, ast.Call):
+            func = node.func
+            called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+            if called in ("import_module", "__import__"):
+                names += [(node.lineno, a.value) for a in node.args[:1]
+                          if isinstance(a, ast.Constant) and isinstance(a.value, str)]
+    return names
+
+
+def test_the_core_library_imports_no_application():
+    """No module of jaxarm/ (the core: everything but the mapped jaxarm.envs, jaxarm.train and
+    jaxarm.deploy) imports an application, at module level or inside a function (static: parsed)."""
+    found = []
+    for path in sorted((ROOT / "jaxarm").rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        for line, name in _imported_names(path):
+            upward = any(name == app or name.startswith(app + ".") for app in APPLICATIONS)
+            if upward and name not in ALLOWED_UPWARD.get(rel, ()):
+                found.append(f"{rel}:{line} imports {name}")
+    assert not found, "the core library imports an application:\n" + "\n".join(found)
+    assert len(list((ROOT / "jaxarm").rglob("*.py"))) > 30  # the walk saw the library
+
+
+def test_the_upward_import_check_can_fail(tmp_path, monkeypatch):
+    """The parser above sees function-local, relative and importlib imports (a check that cannot fail is none)."""
+    module = ROOT / "jaxarm" / "sysid" / "readers.py"  # a real path, so the package is resolved; text replaced
+    source = ("import importlib\n"
+              "def f():\n    from jaxarm.train.run import train\n"
+              "def g():\n    from ..envs import core\n"
+              "def h():\n    return importlib.import_module('jaxarm.deploy.run')\n")
+    monkeypatch.setattr(Path, "read_text", lambda self, *a, **k: source if self == module else "")
+    names = [name for _, name in _imported_names(module)]
+    assert "jaxarm.train.run.train" in names and "jaxarm.envs.core" in names and "jaxarm.deploy.run" in names
 
 
 # --- the optional-dependency helper ------------------------------------------------------------
@@ -241,9 +307,9 @@ def test_importing_every_module_leaves_jax_config_unchanged():
             except ImportError:
                 pass
         before = snapshot()
-        import jaxarm, jaxarm.envs, jaxarm.train
+        import jaxarm, jaxarm.envs, jaxarm.train, jaxarm.deploy
         names = set()
-        for pkg in (jaxarm, jaxarm.envs, jaxarm.train):
+        for pkg in (jaxarm, jaxarm.envs, jaxarm.train, jaxarm.deploy):
             for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
                 if not info.name.endswith("__main__"):  # python -m entry points run on import
                     names.add(info.name)
@@ -260,6 +326,6 @@ def test_importing_every_module_leaves_jax_config_unchanged():
     result = json.loads(out.splitlines()[-1])
     expected = {"jaxarm.dynamics", "jaxarm.sim", "jaxarm.simulator", "jaxarm.derive", "jaxarm.envs.reach",
                 "jaxarm.envs.vector", "jaxarm.envs.sb3", "jaxarm.train.run", "jaxarm.sysid.cli",
-                "jaxarm.sysid.estimators"}
+                "jaxarm.sysid.pipeline", "jaxarm.sysid.estimators", "jaxarm.deploy.run", "jaxarm.deploy.cli"}
     assert expected <= set(result["modules"]), sorted(expected - set(result["modules"]))
     assert result["changed"] == {}, result["changed"]

@@ -1,7 +1,7 @@
 # Identify -> control -> deploy on the 7-DOF Franka Emika Panda (jaxarm/models/panda.yaml, Gaz et al. 2019
 # parameters) as the nominal model; the plant is MuJoCo running the MJCF of a copy perturbed by up to 30 %
 # (docs/deploy.md). Same protocol as configs/deploy/rrpr.yaml.
-# Run: python -m jaxarm.sysid.deploy configs/deploy/panda.yaml
+# Run: jaxarm-deploy configs/deploy/panda.yaml
 robot: panda
 output: runs/deploy/panda
 seed: 0

@@ -2,7 +2,7 @@
 # identified, true): configs/reach_jax_ppo_ur5e.yaml (jax.PPO, PD action mode, 128x128 nets) with the
 # Panda as its robot, then evaluated on the MuJoCo plant on the 200 held-out targets (docs/deploy.md).
 # In the PD mode the model sits in the action layer (gravity compensation g(q) and inertia scaling).
-# Run: python -m jaxarm.sysid.deploy configs/deploy/panda_jax_ppo.yaml
+# Run: jaxarm-deploy configs/deploy/panda_jax_ppo.yaml
 robot: panda
 output: runs/deploy/panda_jax_ppo
 seed: 0

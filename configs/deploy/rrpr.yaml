@@ -5,7 +5,7 @@
 # starting model and prior) -> the nominal, identified and true models each drive (a) computed-torque
 # tracking of a held-out trajectory and (b) the model-based reach baselines of jaxarm.train on the 200
 # held-out targets, on the plant.
-# Run: python -m jaxarm.sysid.deploy configs/deploy/rrpr.yaml   (writes runs/deploy/rrpr/table.md,
+# Run: jaxarm-deploy configs/deploy/rrpr.yaml   (writes runs/deploy/rrpr/table.md,
 #      results.json, deploy.png)
 robot: rrpr
 output: runs/deploy/rrpr

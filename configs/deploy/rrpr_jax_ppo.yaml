@@ -1,7 +1,7 @@
 # configs/deploy/rrpr.yaml plus a reach policy trained by jaxarm-train on each model (nominal,
 # identified, true): configs/reach_jax_ppo.yaml (jax.PPO, PD action mode) cut to 3.072 M env steps,
 # then evaluated on the MuJoCo plant on the 200 held-out targets (docs/deploy.md).
-# Run: python -m jaxarm.sysid.deploy configs/deploy/rrpr_jax_ppo.yaml
+# Run: jaxarm-deploy configs/deploy/rrpr_jax_ppo.yaml
 robot: rrpr
 output: runs/deploy/rrpr_jax_ppo
 seed: 0

@@ -5,7 +5,7 @@
 # feedback every 20 ms and the models do not separate; with ten decisions per reach, what each held
 # torque does over 0.1 s -- the inertia and gravity the policy learned from its model (feed-forward) --
 # decides where the arm ends (docs/deploy.md).
-# Run: python -m jaxarm.sysid.deploy configs/deploy/rrpr_jax_ppo_10hz.yaml [--train-seed N --output DIR]
+# Run: jaxarm-deploy configs/deploy/rrpr_jax_ppo_10hz.yaml [--train-seed N --output DIR]
 robot: rrpr
 output: runs/deploy/rrpr_jax_ppo_10hz
 seed: 0

@@ -3,7 +3,7 @@
 # instead of 50 (1 s), success judged at the last step. With so little time the arm must move fast and
 # stop on the target, so what the policy learned of the inertia and gravity (feed-forward) matters
 # more than what it can still correct by feedback (docs/deploy.md).
-# Run: python -m jaxarm.sysid.deploy configs/deploy/rrpr_jax_ppo_fast_reach.yaml
+# Run: jaxarm-deploy configs/deploy/rrpr_jax_ppo_fast_reach.yaml
 robot: rrpr
 output: runs/deploy/rrpr_jax_ppo_fast_reach
 seed: 0

@@ -2,7 +2,7 @@
 # identified, true): configs/reach_jax_ppo_torque.yaml (jax.PPO, TORQUE action mode: the policy itself
 # must learn gravity and inertia, so it inherits the training model's errors), cut to 3.072 M env steps,
 # then evaluated on the MuJoCo plant on the 200 held-out targets (docs/deploy.md).
-# Run: python -m jaxarm.sysid.deploy configs/deploy/rrpr_jax_ppo_torque.yaml
+# Run: jaxarm-deploy configs/deploy/rrpr_jax_ppo_torque.yaml
 robot: rrpr
 output: runs/deploy/rrpr_jax_ppo_torque
 seed: 0
