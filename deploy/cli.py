@@ -25,15 +25,15 @@ __all__ = ["main"]
 PROG = "jaxarm-deploy"
 
 
-def _pool(folders) -> int:
+def _pool(folders, prog: str) -> int:
     files = [Path(d) if Path(d).is_file() else Path(d) / "results.json" for d in folders]
     missing = [str(f) for f in files if not f.is_file()]
     if missing:
-        print(f"{PROG}: error: --pool: no such results file {missing}", file=sys.stderr)
+        print(f"{prog}: error: --pool: no such results file {missing}", file=sys.stderr)
         return 2
     results = [json.loads(f.read_text()) for f in files]
     if not all(all("transfer" in m.get("reach", {}).get("policy", {}) for m in r["models"].values()) for r in results):
-        print(f"{PROG}: error: --pool: every loop needs a trained policy (reach.train)", file=sys.stderr)
+        print(f"{prog}: error: --pool: every loop needs a trained policy (reach.train)", file=sys.stderr)
         return 2
     print(pool_table(pool_transfer_gaps(results), folders))
     return 0
@@ -67,7 +67,7 @@ def main(argv=None, prog: str = PROG) -> int:
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     if args.pool:
-        return _pool(args.pool)
+        return _pool(args.pool, prog)
     if args.config is None:
         parser.error("a config is required (or --pool RUN_DIR ...)")
     try:

@@ -211,6 +211,8 @@ def test_the_former_module_jaxarm_sysid_deploy_warns_and_still_works(tmp_path, c
         assert getattr(old, name) is getattr(deploy, name), name
     assert old.main(["--pool", str(tmp_path / "missing")]) == 2
     assert "jaxarm-deploy: error: --pool: no such results file" in capsys.readouterr().err
+    assert old.main(["--pool", str(tmp_path / "missing")], prog="python -m jaxarm.sysid.deploy") == 2
+    assert "python -m jaxarm.sysid.deploy: error: --pool" in capsys.readouterr().err
 
 
 def test_cli_config_errors_are_one_line_and_exit_2(tmp_path, capsys):

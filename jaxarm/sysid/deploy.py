@@ -9,7 +9,7 @@ import sys
 import warnings
 
 warnings.warn("jaxarm.sysid.deploy is deprecated; use jaxarm.deploy (the command: jaxarm-deploy, or "
-              "python -m jaxarm.deploy)", DeprecationWarning, stacklevel=2)
+              "python -m jaxarm.deploy)", DeprecationWarning, stacklevel=1 if __name__ == "__main__" else 2)
 
 from jaxarm.deploy import *  # noqa: E402,F401,F403
 from jaxarm.deploy import __all__  # noqa: E402,F401
