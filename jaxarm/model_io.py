@@ -39,6 +39,7 @@ __all__ = [
     "load_yaml",
     "YAML_ALIAS_BUDGET",
     "check_robot_values",
+    "register_file_reader",
 ]
 
 
@@ -153,6 +154,24 @@ def list_robots() -> list[str]:
 
 _MODEL_SUFFIXES = (".yaml", ".yml", ".urdf")
 
+# Readers of robot files that are not YAML, by lower-case suffix. An adapter registers its reader
+# when it is imported (jaxarm.urdf: ".urdf"; `import jaxarm` imports it), so that this module, which
+# the adapters build on, imports none of them.
+_FILE_READERS: dict = {}
+
+
+def register_file_reader(suffix: str, reader) -> None:
+    """Make ``load_robot(path)`` read files ending in ``suffix`` (e.g. ``".urdf"``) with
+    ``reader(path, check_mass_matrix=...) -> Robot``.
+
+    Raises:
+        ValueError: ``suffix`` does not start with a dot or is a YAML suffix.
+    """
+    suffix = suffix.lower()
+    if not suffix.startswith(".") or suffix in (".yaml", ".yml"):
+        raise ValueError(f"register_file_reader: suffix={suffix!r}; expected a non-YAML file suffix such as '.urdf'")
+    _FILE_READERS[suffix] = reader
+
 
 def load_robot(name_or_path: str | Path, *, check_mass_matrix: bool = True) -> Robot:
     """Load a bundled model by name (``"rrpr"``), a robot YAML file or a URDF file by path.
@@ -194,10 +213,9 @@ def load_robot(name_or_path: str | Path, *, check_mass_matrix: bool = True) -> R
             raise RobotSpecError(
                 f"robot file {short_repr(text_form)} does not exist (or is not a file); expected a path to "
                 f"a robot YAML or URDF file, or a bundled model name from {list_robots()}")
-        if path.suffix.lower() == ".urdf":
-            from jaxarm.urdf import load_urdf  # the URDF adapter (optional extra: yourdfpy)
-
-            return load_urdf(path, check_mass_matrix=check_mass_matrix)
+        reader = _FILE_READERS.get(path.suffix.lower())
+        if reader is not None:  # .urdf: jaxarm.load_urdf with its default base and tip links
+            return reader(path, check_mass_matrix=check_mass_matrix)
         origin = short_repr(str(path))[1:-1]
         try:
             text = path.read_text()

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from jaxarm.errors import short_repr
+from jaxarm.model_io import register_file_reader, robot_from_dict
 from jaxarm.robot import Robot, RobotSpecError
 from jaxarm.spatial import combine_inertias, joint_motion, matrix_rpy
 
@@ -574,10 +575,11 @@ def load_urdf(path: str | Path, *, base_link: str | None = None, tip_link: str |
         >>> robot = jaxarm.load_urdf("panda.urdf", tip_link="panda_hand")  # fingers locked
         >>> jaxarm.mass_matrix(robot, jnp.zeros(robot.dof))
     """
-    from jaxarm.model_io import robot_from_dict  # noqa: PLC0415 (kept next to its one use)
-
     spec = urdf_to_dict(path, base_link=base_link, tip_link=tip_link, strict=strict)
     return robot_from_dict(spec, check_mass_matrix=check_mass_matrix, origin=str(path))
+
+
+register_file_reader(".urdf", load_urdf)  # jaxarm.load_robot("arm.urdf")
 
 
 # ---------------------------------------------------------------------------------------------

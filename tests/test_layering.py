@@ -174,6 +174,15 @@ def test_the_core_library_imports_no_application():
     assert len(list((ROOT / "jaxarm").rglob("*.py"))) > 30  # the walk saw the library
 
 
+def test_the_model_schema_does_not_import_its_adapters():
+    """model_io (the YAML schema) is below the URDF adapter, which registers its reader with it:
+    no import of jaxarm.urdf, jaxarm.urdf_cli or jaxarm.robot_data in model_io, at any level."""
+    names = [name for _, name in _imported_names(ROOT / "jaxarm" / "model_io.py")]
+    assert not [n for n in names if n.split(".")[:2] in (["jaxarm", "urdf"], ["jaxarm", "urdf_cli"],
+                                                         ["jaxarm", "robot_data"])], names
+    assert "jaxarm.model_io.register_file_reader" in [n for _, n in _imported_names(ROOT / "jaxarm" / "urdf.py")]
+
+
 def test_the_upward_import_check_can_fail(tmp_path, monkeypatch):
     """The parser above sees function-local, relative and importlib imports (a check that cannot fail is none)."""
     module = ROOT / "jaxarm" / "sysid" / "readers.py"  # a real path, so the package is resolved; text replaced
