@@ -4,6 +4,12 @@ The schema is documented in ``docs/robot-yaml.md``. In YAML and dicts, angles ar
 in degrees (as DH tables are printed); the Python API is in radians. Every
 rule is checked on the host when the model is built, and a failure raises
 ``RobotSpecError`` naming the field, echoing its value and saying what was expected.
+
+One idea, the robot-YAML schema, over ~700 lines: reading it (``robot_from_dict``, ``load_robot``,
+``load_yaml`` with its alias budget), checking it (the same rules for ``Robot.replace``:
+``check_robot_values``) and writing it (``robot_to_dict``) are the schema's three directions and
+must agree on every field. Other file formats register a reader (``register_file_reader``;
+``jaxarm.urdf`` registers ``.urdf``) so that this module imports none of them.
 """
 
 from __future__ import annotations

@@ -30,13 +30,15 @@ Mapping (URDF specification: http://wiki.ros.org/urdf/XML/joint and .../link):
   URDF has no armature: it is 0.
 
 Parser: yourdfpy (https://github.com/clemense/yourdfpy, MIT), imported lazily (``pip install
-"jaxarm[urdf]"``). It is maintained (0.0.60, January 2026), pure Python (numpy, lxml, trimesh,
-six), returns typed joint / link / inertial objects, and is one of the loaders of
-``robot_descriptions``; it reads the robot description without touching meshes
-(``build_scene_graph=False, load_meshes=False``). The alternative, ``urdf_parser_py``, is
-maintained inside ROS, but its last PyPI release is 0.0.4 (November 2021); ``urdfpy`` stopped at
-0.0.22 (2020). What yourdfpy does not check (it parses leniently), this module checks, and every
-failure is a ``RobotSpecError`` naming the joint or link; the list is in docs/urdf.md.
+"jaxarm[urdf]"``): maintained, pure Python, typed joint / link / inertial objects, and it reads the
+robot description without touching meshes (``build_scene_graph=False, load_meshes=False``); the
+alternatives are compared in docs/urdf.md ("Why yourdfpy"). What yourdfpy does not check (it parses
+leniently), this module checks, and every failure is a ``RobotSpecError`` naming the joint or link;
+the list is in docs/urdf.md.
+
+One idea, URDF to the robot-YAML dict, over ~600 lines: the mapping (the chain, fixed-joint
+composition, the inertial merge of rigidly attached and locked bodies) and the strict checks of
+every value it reads share the one traversal of the kinematic tree (``_Tree``).
 """
 
 from __future__ import annotations

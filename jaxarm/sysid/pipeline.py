@@ -19,6 +19,10 @@ config or log error is a ``ConfigError`` / ``LogFormatError`` (both ``ValueError
 ``run`` computes in float64, because least squares on badly scaled regressors needs it, inside a
 scoped ``jax.enable_x64(True)`` (as ``jaxarm.derive`` does): neither importing this module nor
 calling ``run`` changes the process's JAX configuration.
+
+One idea over ~500 lines: the stages of one identification, in order, each a function of the
+validated config and the previous stages' results (the estimators, filters and reports they call
+live in their own modules).
 """
 
 from __future__ import annotations
