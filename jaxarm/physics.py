@@ -1,5 +1,6 @@
 """The simulator's non-conservative physics, one definition each: effort saturation, joint-limit
-contact, joint friction and the divergence flag.
+contact, joint friction, the velocity-limit damper, their velocity slopes (for the velocity-implicit
+integrator) and the divergence flag.
 
 Every function is elementwise: the same call serves an (n,) array of joints (the reference path,
 ``jaxarm.sim.step``) or one joint's scalar row (the fast row path, ``jaxarm._fast`` and
@@ -18,7 +19,8 @@ import math
 import jax
 import jax.numpy as jnp
 
-__all__ = ["saturate", "may_touch_limit", "limit_torque", "friction", "all_finite", "guard_divergence"]
+__all__ = ["saturate", "may_touch_limit", "limit_torque", "limit_damping_slope", "friction", "friction_slope",
+           "velocity_limit_torque", "velocity_limit_slope", "all_finite", "guard_divergence"]
 
 
 def _is_number(x) -> bool:
@@ -74,6 +76,40 @@ def limit_torque(q, qd, q_lower, q_upper, effective_inertia, frequency, damping_
     return -jnp.where(above | below, contact, 0.0)
 
 
+def limit_damping_slope(q, q_lower, q_upper, effective_inertia, frequency, damping_ratio):
+    """``-d limit_torque / d qd`` [N m s/rad | N s/m]: ``2 zeta w m_j`` while past a limit, else 0.
+
+    The joint-limit damper's share of the velocity-implicit integrator's diagonal ``K``
+    (``jaxarm.integrators``); the spring part ``w^2 e`` stays explicit (it is a force of ``q``).
+    Arguments as ``limit_torque``.
+    """
+    if not may_touch_limit(q_lower, q_upper):
+        return 0.0
+    false = jnp.zeros_like(q, dtype=bool)
+    above = false if _is(q_upper, math.inf) else q > q_upper
+    below = false if _is(q_lower, -math.inf) else q < q_lower
+    return jnp.where(above | below, effective_inertia * (2.0 * damping_ratio * frequency), 0.0)
+
+
+def velocity_limit_torque(qd, velocity_limit, effective_inertia, rate):
+    """One-sided viscous damper beyond the velocity limit [N m | N]: ``-m_j c (qd - clip(qd, -v, v))``.
+
+    Zero while ``|qd| <= v`` (``v = velocity_limit`` [rad/s | m/s], may be inf); beyond it the excess
+    ``qd -+ v`` meets a damper of rate ``c = rate`` [1/s] scaled by the joint's effective inertia
+    ``m_j = 1 / (D^-1)_jj`` (as the joint-limit contact), so on every joint the excess decays as
+    ``e' = -c e`` (under the velocity-implicit step by ``1 / (1 + h c)`` per step, whatever ``h c``).
+    Against a constant load ``F`` a joint settles at ``v + F / (m_j c)``. Dissipative: its power
+    ``-m_j c (|qd| - v) |qd|`` is never positive, so it only removes energy.
+    """
+    excess = qd - jnp.clip(qd, -velocity_limit, velocity_limit)
+    return -(effective_inertia * rate) * excess
+
+
+def velocity_limit_slope(qd, velocity_limit, effective_inertia, rate):
+    """``-d velocity_limit_torque / d qd``: ``m_j c`` beyond the velocity limit, else 0."""
+    return jnp.where(jnp.abs(qd) > velocity_limit, effective_inertia * rate, 0.0)
+
+
 def friction(qd, viscous, coulomb, coulomb_velocity):
     """Joint friction ``b qd + f_c tanh(qd / v_c)`` [N m | N] (opposes motion when subtracted).
 
@@ -84,6 +120,16 @@ def friction(qd, viscous, coulomb, coulomb_velocity):
     if _is(coulomb, 0):
         return viscous_term
     coulomb_term = coulomb * jnp.tanh(qd / coulomb_velocity)
+    return coulomb_term if _is(viscous_term, 0) else viscous_term + coulomb_term
+
+
+def friction_slope(qd, viscous, coulomb, coulomb_velocity):
+    """``d friction / d qd = b + (f_c / v_c) (1 - tanh^2(qd / v_c))`` [N m s/rad | N s/m] (>= 0)."""
+    viscous_term = 0.0 if _is(viscous, 0) else viscous
+    if _is(coulomb, 0):
+        return viscous_term
+    t = jnp.tanh(qd / coulomb_velocity)
+    coulomb_term = coulomb / coulomb_velocity * (1.0 - t * t)
     return coulomb_term if _is(viscous_term, 0) else viscous_term + coulomb_term
 
 

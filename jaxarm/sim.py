@@ -28,9 +28,16 @@ Physics per step (zero-order hold of ``tau`` over ``dt``, split into ``substeps`
   keeps its last finite state and ``state.diverged`` becomes (and stays) True, so a
   batch keeps running; nothing is raised inside traced code.
 
-Integrators: ``"semi_implicit_euler"`` (symplectic Euler: ``qd += dt qdd; q += dt qd``)
-and ``"rk4"`` (classical Runge-Kutta 4 on ``(q, qd)``); Hairer, Lubich & Wanner,
-*Geometric Numerical Integration* (2006), ch. I and VI.
+* **Velocity limits** (``velocity_limits``; on by default under ``"implicitfast"`` only) -- a
+  one-sided damper beyond ``|qd_j| > robot.velocity_limit_j``, ``-m_j c (qd_j - clip(qd_j, -v_j, v_j))``
+  (``jaxarm.physics.velocity_limit_torque``; rate ``c = velocity_limit_rate`` [1/s]). Dissipative.
+* **Extra damping** (``damping=``, optional) -- ``-b_j qd_j`` per joint, e.g. a PD's derivative gain.
+
+Integrators: ``"semi_implicit_euler"`` (symplectic Euler: ``qd += dt qdd; q += dt qd``),
+``"rk4"`` (classical Runge-Kutta 4 on ``(q, qd)``); Hairer, Lubich & Wanner,
+*Geometric Numerical Integration* (2006), ch. I and VI; and ``"implicitfast"``, velocity-implicit in
+the velocity-dependent passive forces (``qd' = qd + h (D + h K)^-1 (rhs - bias)`` with ``K`` their
+diagonal slope; Coriolis explicit), as MuJoCo's ``implicitfast`` (``jaxarm.integrators``).
 """
 
 from __future__ import annotations
@@ -46,8 +53,9 @@ import jax.scipy.linalg as jsl
 from jaxarm import _fast, physics
 from jaxarm._shapes import check_joint_vectors
 from jaxarm.dynamics import bias_force, gravity_vector, mass_matrix, require_nonsingular
-from jaxarm.integrators import (INTEGRATORS, STEPPERS, StiffLimitWarning, check_dt, check_options, integrate,
-                                limit_step_amplification, warn_if_limits_unstable)
+from jaxarm.integrators import (IMPLICIT_INTEGRATORS, INTEGRATORS, STEPPERS, StiffLimitWarning, check_dt,
+                                check_options, integrate, limit_step_amplification, velocity_limits_on,
+                                warn_if_limits_unstable, warn_if_velocity_limits_unstable)
 from jaxarm.robot import Robot
 from jaxarm.structure import RobotStructure
 
@@ -61,6 +69,10 @@ DYNAMICS = ("fast", "reference")
 FAST_MATH = {"xla_cpu_enable_fast_math": True}
 DEFAULT_LIMIT_FREQUENCY = 300.0
 DEFAULT_LIMIT_DAMPING_RATIO = 1.0
+# Rate c [1/s] of the velocity-limit damper (jaxarm.physics.velocity_limit_torque): the excess over the
+# limit decays as e' = -c e (time constant 1 ms); against a constant load F a joint settles F / (m_j c)
+# above its limit (docs/simulator.md, "Implicit integrator and velocity limits").
+DEFAULT_VELOCITY_LIMIT_RATE = 1000.0
 _STEPPERS = STEPPERS  # kept for callers of the old name
 
 
@@ -164,7 +176,10 @@ def _any_tracer(*trees) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
 
 
-def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ratio):
+def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ratio, h=None, damping=None,
+                            velocity_limits=False, velocity_limit_rate=None):
+    """``D^-1 (rhs - bias)``; with a step ``h`` (the implicit integrators) ``(D + h K)^-1 (rhs - bias)``,
+    ``K`` the diagonal velocity slope of the passive forces (``jaxarm.integrators``)."""
     D = mass_matrix(robot, q)
     factor = jsl.cho_factor(D, lower=True)
     # (D^-1)_jj as the squared column norms of L^-1 (one triangular solve), as _fast.inverse_diagonal
@@ -175,7 +190,21 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
                                   limit_damping_ratio)
            - bias_force(robot, q, qd)
            - physics.friction(qd, robot.viscous, robot.coulomb, robot.coulomb_velocity))
-    return jsl.cho_solve(factor, rhs)
+    if velocity_limits:
+        rhs = rhs + physics.velocity_limit_torque(qd, robot.velocity_limit, effective_inertia, velocity_limit_rate)
+    if damping is not None:
+        rhs = rhs - damping * qd
+    if h is None:
+        return jsl.cho_solve(factor, rhs)
+    slope = (physics.friction_slope(qd, robot.viscous, robot.coulomb, robot.coulomb_velocity)
+             + physics.limit_damping_slope(q, robot.q_lower, robot.q_upper, effective_inertia, limit_frequency,
+                                           limit_damping_ratio))
+    if velocity_limits:
+        slope = slope + physics.velocity_limit_slope(qd, robot.velocity_limit, effective_inertia, velocity_limit_rate)
+    if damping is not None:
+        slope = slope + damping
+    slope = jnp.broadcast_to(slope, qd.shape)
+    return jsl.cho_solve(jsl.cho_factor(D + jnp.diag(h * slope), lower=True), rhs)
 
 
 # ---- the row form: one arm as n-tuples of 0-d arrays (vmapped, each a (B,) row) ------------------
@@ -190,26 +219,52 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
 # robot with a telescoping link (no constant metric) is differentiated straight through the rows.
 # Entries the structure folds are constants of the program: their derivatives are zero (build the
 # Simulator with ``exclude=`` or ``specialise=False`` to differentiate them).
-def _accel_rows_value(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation,
-                      with_factor=False):
+def _accel_rows_value(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, h, damping,
+                      velocity_limit_rate, formulation, velocity_limits, with_factor=False):
     model = structure.view(robot)
     D, bias = _fast.dynamics_rows(model, qs, vs, formulation)
     L = _fast.cholesky_factor(D)
-    # (D^-1)_jj only for joints that can touch a limit (a folded structure passes +-inf as numbers)
-    limited = _limited_joints(model)
+    # (D^-1)_jj only for joints that can touch a limit (a folded structure passes +-inf as numbers), or
+    # for every joint under the velocity limits (their limits are traced values)
+    limited = list(range(model.dof)) if velocity_limits else _limited_joints(model)
     inverse_diagonal = _fast.inverse_diagonal(L, limited)
     inertia = {j: 1.0 / inverse_diagonal[j] for j in limited}
-    rhs = _rhs_rows(model, qs, vs, taus, inertia, limit_frequency, limit_damping_ratio)
-    qdd = _fast.cholesky_solve_factored(L, tuple(r - b for r, b in zip(rhs, bias)))
-    return (qdd, L, inertia) if with_factor else qdd
+    limits = _velocity_limit_rows(robot) if velocity_limits else None
+    rhs = _rhs_rows(model, qs, vs, taus, inertia, limit_frequency, limit_damping_ratio, damping,
+                    velocity_limit_rate, limits)
+    forces = tuple(r - b for r, b in zip(rhs, bias))
+    factor = L
+    if h is not None:  # the velocity-implicit step: (D + h K) qdd = rhs - bias
+        slope = _slope_rows(model, qs, vs, inertia, limit_frequency, limit_damping_ratio, damping,
+                            velocity_limit_rate, limits)
+        shifted = tuple(tuple(_add_rows(D[i][j], h * slope[i]) if i == j and not _is_zero(slope[i]) else D[i][j]
+                              for j in range(model.dof)) for i in range(model.dof))
+        factor = _fast.cholesky_factor(shifted)
+    qdd = _fast.cholesky_solve_factored(factor, forces)
+    return (qdd, L, factor, inertia) if with_factor else qdd
+
+
+def _is_zero(x) -> bool:
+    return isinstance(x, (int, float)) and x == 0
+
+
+def _add_rows(a, b):
+    return b if _is_zero(a) else a + b
+
+
+def _velocity_limit_rows(robot):
+    """``robot.velocity_limit`` as an n-tuple of 0-d arrays (read from the robot: never folded)."""
+    return tuple(robot.velocity_limit[j] for j in range(robot.dof))
 
 
 def _limited_joints(model):
     return [j for j in range(model.dof) if physics.may_touch_limit(model.q_lower[j], model.q_upper[j])]
 
 
-def _rhs_rows(model, qs, vs, taus, effective_inertia, limit_frequency, limit_damping_ratio):
-    """Saturated effort + joint-limit contact - friction, per joint (``effective_inertia``: joint -> m_j)."""
+def _rhs_rows(model, qs, vs, taus, effective_inertia, limit_frequency, limit_damping_ratio, damping=None,
+              velocity_limit_rate=None, velocity_limit=None):
+    """Saturated effort + joint-limit contact - friction (+ velocity-limit damper - extra damping), per
+    joint (``effective_inertia``: joint -> m_j; ``velocity_limit``: n-tuple, or None for no damper)."""
     rhs = []
     for j in range(model.dof):
         q, v = qs[j], vs[j]
@@ -217,23 +272,57 @@ def _rhs_rows(model, qs, vs, taus, effective_inertia, limit_frequency, limit_dam
         contact = physics.limit_torque(q, v, model.q_lower[j], model.q_upper[j], effective_inertia.get(j),
                                        limit_frequency, limit_damping_ratio)
         friction = physics.friction(v, model.viscous[j], model.coulomb[j], model.coulomb_velocity)
-        rhs.append(tau + contact - friction)
+        total = tau + contact - friction
+        if velocity_limit is not None:
+            total = total + physics.velocity_limit_torque(v, velocity_limit[j], effective_inertia[j],
+                                                          velocity_limit_rate)
+        if damping is not None:
+            total = total - damping[j] * v
+        rhs.append(total)
     return rhs
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 7))
-def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation):
-    return _accel_rows_value(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation)
+def _slope_rows(model, qs, vs, effective_inertia, limit_frequency, limit_damping_ratio, damping=None,
+                velocity_limit_rate=None, velocity_limit=None):
+    """The diagonal ``K_jj = d(friction + limit damper + velocity-limit damper + damping_j qd_j) / d qd_j``
+    per joint (Python 0.0 where nothing depends on the velocity)."""
+    slopes = []
+    for j in range(model.dof):
+        q, v = qs[j], vs[j]
+        terms = [physics.friction_slope(v, model.viscous[j], model.coulomb[j], model.coulomb_velocity),
+                 physics.limit_damping_slope(q, model.q_lower[j], model.q_upper[j], effective_inertia.get(j),
+                                             limit_frequency, limit_damping_ratio)]
+        if velocity_limit is not None:
+            terms.append(physics.velocity_limit_slope(v, velocity_limit[j], effective_inertia[j],
+                                                      velocity_limit_rate))
+        if damping is not None:
+            terms.append(damping[j])
+        total = 0.0
+        for term in terms:
+            total = _add_rows(total, term) if not _is_zero(term) else total
+        slopes.append(total)
+    return slopes
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 10, 11))
+def _accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, h, damping, velocity_limit_rate,
+                formulation, velocity_limits):
+    return _accel_rows_value(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, h, damping,
+                             velocity_limit_rate, formulation, velocity_limits)
 
 
 @_accel_rows.defjvp
-def _accel_rows_jvp(structure, formulation, primals, tangents):
-    robot, qs, vs, taus, w, zeta = primals
-    d_robot, d_qs, d_vs, d_taus, d_w, d_zeta = tangents
+def _accel_rows_jvp(structure, formulation, velocity_limits, primals, tangents):
+    # The implicit-function rule of (D + h K) qdd = rhs - b, K = K(q, qd, m(q), damping) diagonal:
+    #     d qdd = (D + h K)^-1 (d rhs - d tau_id|qdd - (h dK + dh K) qdd)
+    # (h = None, the explicit integrators: K = 0 and the factor is D's).
+    robot, qs, vs, taus, w, zeta, h, damping, rate = primals
+    d_robot, d_qs, d_vs, d_taus, d_w, d_zeta, d_h, d_damping, d_rate = tangents
     if any(structure.telescoping or ()):
-        value = lambda *args: _accel_rows_value(structure, *args, formulation)
+        value = lambda *args: _accel_rows_value(structure, *args, formulation, velocity_limits)
         return jax.jvp(value, primals, tangents)
-    qdd, L, inertia = _accel_rows_value(structure, robot, qs, vs, taus, w, zeta, formulation, with_factor=True)
+    qdd, L, factor, inertia = _accel_rows_value(structure, robot, qs, vs, taus, w, zeta, h, damping, rate, formulation,
+                                                velocity_limits, with_factor=True)
     n, dtype = len(qs), qs[0].dtype
     d_inertia = {}
     if inertia:
@@ -245,18 +334,33 @@ def _accel_rows_jvp(structure, formulation, primals, tangents):
         two_t = lambda r, q, y: 2.0 * _fast.kinetic_energy_rows(structure.view(r), q, y)
         y_dD_y = jax.vmap(lambda y: jax.jvp(lambda r, q: two_t(r, q, y), (robot, qs), (d_robot, d_qs))[1])(ys)
         d_inertia = {j: inertia[j] ** 2 * y_dD_y[i] for i, j in enumerate(limited)}
-    rhs = lambda r, q, v, u, m, w_, z_: _rhs_rows(structure.view(r), q, v, u, m, w_, z_)
-    _, d_rhs = jax.jvp(rhs, (robot, qs, vs, taus, inertia, w, zeta), (d_robot, d_qs, d_vs, d_taus, d_inertia, d_w, d_zeta))
+    limits = (lambda r: _velocity_limit_rows(r)) if velocity_limits else (lambda r: None)
+    rhs = lambda r, q, v, u, m, w_, z_, c_, k_: _rhs_rows(structure.view(r), q, v, u, m, w_, z_, c_, k_, limits(r))
+    _, d_rhs = jax.jvp(rhs, (robot, qs, vs, taus, inertia, w, zeta, damping, rate),
+                       (d_robot, d_qs, d_vs, d_taus, d_inertia, d_w, d_zeta, d_damping, d_rate))
     tau_id = lambda r, q, v: _fast.inverse_dynamics_rows(structure.view(r), q, v, qdd)
     _, d_tau_id = jax.jvp(tau_id, (robot, qs, vs), (d_robot, d_qs, d_vs))
-    return qdd, _fast.cholesky_solve_factored(L, tuple(a - b for a, b in zip(d_rhs, d_tau_id)))
+    d_forces = [a - b for a, b in zip(d_rhs, d_tau_id)]
+    if h is not None:
+        slope = lambda r, q, v, m, w_, z_, c_, k_: [
+            jnp.asarray(x, dtype) for x in _slope_rows(structure.view(r), q, v, m, w_, z_, c_, k_, limits(r))]
+        k, d_k = jax.jvp(slope, (robot, qs, vs, inertia, w, zeta, damping, rate),
+                         (d_robot, d_qs, d_vs, d_inertia, d_w, d_zeta, d_damping, d_rate))
+        d_forces = [f - (h * dk + d_h * kk) * a for f, dk, kk, a in zip(d_forces, d_k, k, qdd)]
+    return qdd, _fast.cholesky_solve_factored(factor, tuple(d_forces))
 
 
-def accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation=None):
+def accel_rows(structure, robot, qs, vs, taus, limit_frequency, limit_damping_ratio, formulation=None, *, h=None,
+               damping=None, velocity_limits=False, velocity_limit_rate=None):
     """``acceleration(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays (``formulation``: one
-    of ``jaxarm._fast.FORMULATIONS``, default ``_fast.FORMULATION``; for benchmarks)."""
-    return _accel_rows(structure, robot, tuple(qs), tuple(vs), tuple(taus), limit_frequency, limit_damping_ratio,
-                       formulation)
+    of ``jaxarm._fast.FORMULATIONS``, default ``_fast.FORMULATION``; for benchmarks). With a step ``h``
+    the velocity-implicit ``(D + h K)^-1 (rhs - bias)`` (``jaxarm.integrators``); ``damping``: n-tuple of
+    extra per-joint damping [N m s/rad | N s/m] or None; ``velocity_limits``: add the velocity-limit damper."""
+    if velocity_limits and velocity_limit_rate is None:
+        velocity_limit_rate = DEFAULT_VELOCITY_LIMIT_RATE
+    return _accel_rows(structure, robot, tuple(qs), tuple(vs), tuple(taus), limit_frequency, limit_damping_ratio, h,
+                       None if damping is None else tuple(damping), velocity_limit_rate if velocity_limits else None,
+                       formulation, bool(velocity_limits))
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -287,10 +391,14 @@ def _joint_inertia_and_gravity_jvp(structure, primals, tangents):
 
 
 def step_rows(structure, robot, qs, vs, t, diverged, taus, dt, limit_frequency, limit_damping_ratio, integrator,
-              substeps, formulation=None):
-    """``step(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays: (qs', vs', t', diverged')."""
-    accel = lambda q_, v_: accel_rows(structure, robot, q_, v_, taus, limit_frequency, limit_damping_ratio,
-                                      formulation)
+              substeps, formulation=None, *, damping=None, velocity_limits=None,
+              velocity_limit_rate=DEFAULT_VELOCITY_LIMIT_RATE):
+    """``step(..., dynamics="fast")`` of one arm on n-tuples of 0-d arrays: (qs', vs', t', diverged').
+    ``damping``: None or an n-tuple of 0-d arrays; ``velocity_limits``: as for ``step``."""
+    on = velocity_limits_on(integrator, velocity_limits)
+    options = dict(damping=damping, velocity_limits=on, velocity_limit_rate=velocity_limit_rate if on else None)
+    accel = lambda q_, v_, h=None: accel_rows(structure, robot, q_, v_, taus, limit_frequency, limit_damping_ratio,
+                                              formulation, h=h, **options)
     q_new, v_new = integrate(integrator, accel, tuple(qs), tuple(vs), dt / substeps, substeps)
     (q_new, v_new), diverged = physics.guard_divergence((q_new, v_new), (tuple(qs), tuple(vs)), diverged)
     return q_new, v_new, t + dt, diverged
@@ -300,7 +408,9 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
          integrator: str = "semi_implicit_euler", substeps: int = 1,
          limit_frequency: float = DEFAULT_LIMIT_FREQUENCY,
          limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO,
-         dynamics: str = "reference", structure: RobotStructure | None = None) -> SimState:
+         dynamics: str = "reference", structure: RobotStructure | None = None,
+         velocity_limits: bool | None = None, velocity_limit_rate: float = DEFAULT_VELOCITY_LIMIT_RATE,
+         damping: jax.Array | None = None) -> SimState:
     """Advance one arm by ``dt`` seconds with ``tau`` held constant.
 
     Args:
@@ -310,8 +420,21 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
             robot's float dtype (as are ``state.q``/``state.qd``), float16 is refused (``ValueError``).
         dt: step length [s]; ``substeps`` integrator steps of ``dt / substeps`` are taken. A concrete dt
             that is not finite and > 0 raises ``ValueError`` naming it; a traced one is not checked.
-        integrator: one of ``INTEGRATORS`` (static).
+        integrator: one of ``INTEGRATORS`` (static): ``"semi_implicit_euler"``, ``"rk4"`` or
+            ``"implicitfast"`` (velocity-implicit in friction, the limit and velocity-limit dampers and
+            ``damping``; Coriolis explicit, as MuJoCo's; ``jaxarm.integrators``).
         substeps: integrator steps per call (static).
+        velocity_limits: enforce ``robot.velocity_limit`` with the one-sided damper of
+            ``jaxarm.physics.velocity_limit_torque`` (static). ``None`` (default): on under
+            ``"implicitfast"``, off under the explicit integrators (whose results stay as they were;
+            switched on there, a ``StiffLimitWarning`` says when ``h c`` is beyond their stability).
+            Joints with an infinite limit are never braked.
+        velocity_limit_rate: the damper's rate ``c`` [1/s] (traced; default ``DEFAULT_VELOCITY_LIMIT_RATE``).
+        damping: (n,) extra joint damping ``b_j >= 0`` [N m s/rad | N s/m] or None: the force ``-b_j qd_j``
+            is added after the effort saturation (it is not clipped to ``effort_limit``) and, under
+            ``"implicitfast"``, integrated implicitly (``b_j`` enters ``K``). For the derivative gain of
+            a joint PD: pass ``kd`` here and leave ``-kd qd`` out of ``tau``, and a stiff ``kd`` stays
+            stable at any step (traced; explicit under the other integrators).
         dynamics: ``"reference"`` (default) or ``"fast"``; see ``acceleration``.
         structure: with ``dynamics="fast"``, the ``RobotStructure`` to fold (see ``jaxarm.Simulator``,
             which builds one for you); a concrete robot that does not fit it raises
@@ -323,14 +446,18 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
         code: they make the step non-finite, so the arm keeps its last finite state and is flagged
         (sticky), and the rest of a batch runs on.
     """
-    check_options("step", integrator, substeps)
+    check_options("step", integrator, substeps, velocity_limits)
     check_dt("step", dt)
     tau = _float_input("step", "tau", tau, robot)
+    if damping is not None:
+        damping = _float_input("step", "damping", damping, robot)
+        check_joint_vectors("step", robot, damping=damping)
     state = dataclasses.replace(state, q=_float_input("step", "state.q", state.q, robot),
                                 qd=_float_input("step", "state.qd", state.qd, robot))
     check_joint_vectors("step", robot, **{"state.q": state.q, "state.qd": state.qd, "tau": tau})
     _check_dynamics("step", dynamics, structure)
     warn_if_limits_unstable("step", robot, integrator, dt, substeps, limit_frequency, limit_damping_ratio)
+    warn_if_velocity_limits_unstable("step", robot, integrator, dt, substeps, velocity_limits, velocity_limit_rate)
     if dynamics == "fast":  # the row form; stacked once, at the end
         require_nonsingular(robot)
         checked = _structure_for(robot, structure, "step")
@@ -338,12 +465,16 @@ def step(robot: Robot, state: SimState, tau: jax.Array, dt: float, *,
         q, qd, t, diverged = step_rows(checked, robot, tuple(state.q[j] for j in range(n)),
                                        tuple(state.qd[j] for j in range(n)), state.t, state.diverged,
                                        tuple(tau[j] for j in range(n)), dt, limit_frequency,
-                                       limit_damping_ratio, integrator, substeps)
+                                       limit_damping_ratio, integrator, substeps,
+                                       damping=None if damping is None else tuple(damping[j] for j in range(n)),
+                                       velocity_limits=velocity_limits, velocity_limit_rate=velocity_limit_rate)
         q, qd = jnp.stack(q), jnp.stack(qd)
         if structure is not None:
             q, qd, diverged = flag_mismatch(structure.matches(robot), q, qd, diverged)
         return SimState(q=q, qd=qd, t=t, diverged=diverged)
-    accel = lambda q_, qd_: _reference_acceleration(robot, q_, qd_, tau, limit_frequency, limit_damping_ratio)
+    on = velocity_limits_on(integrator, velocity_limits)
+    accel = lambda q_, qd_, h=None: _reference_acceleration(robot, q_, qd_, tau, limit_frequency, limit_damping_ratio,
+                                                            h, damping, on, velocity_limit_rate if on else None)
     require_nonsingular(robot)
     q, qd = integrate(integrator, accel, state.q, state.qd, dt / substeps, substeps)
     (q, qd), diverged = physics.guard_divergence((q, qd), (state.q, state.qd), state.diverged)
@@ -396,7 +527,8 @@ def rollout(robot: Robot, state: SimState, taus: jax.Array, dt: float, **step_op
 def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, *, robot_axis: int | None = None,
                     keep_trajectory: bool = True, integrator: str = "semi_implicit_euler", substeps: int = 1,
                     limit_frequency: float = DEFAULT_LIMIT_FREQUENCY,
-                    limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO, dynamics: str = "fast"):
+                    limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO, dynamics: str = "fast",
+                    velocity_limits: bool | None = None, velocity_limit_rate: float = DEFAULT_VELOCITY_LIMIT_RATE):
     """A batch of arms stepped open loop: the program of a ``jaxarm.Simulator`` built for the robot.
 
     Equals ``jax.vmap(rollout, in_axes=(robot_axis, 0, 1))`` and ``Simulator(robot).rollout`` (tested).
@@ -416,7 +548,8 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
         taus: (T, B, n) efforts, one (B, n) slab per step [N m | N].
         dt: step length [s] (traced: changing it does not recompile).
         keep_trajectory: return the (B, T, ...) trajectory; ``False`` returns ``None`` in its place.
-        integrator, substeps, limit_frequency, limit_damping_ratio: as for ``step``.
+        integrator, substeps, limit_frequency, limit_damping_ratio, velocity_limits, velocity_limit_rate: as
+            for ``step``.
 
     Returns:
         (final_states, trajectory) with trajectory q, qd (B, T, n) and t, diverged (B, T), as from
@@ -430,7 +563,8 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
     warn_if_limits_unstable("batched_rollout", robot, integrator, dt, substeps, limit_frequency,
                             limit_damping_ratio)
     options = dict(integrator=integrator, substeps=substeps, limit_frequency=limit_frequency,
-                   limit_damping_ratio=limit_damping_ratio, dynamics=dynamics)
+                   limit_damping_ratio=limit_damping_ratio, dynamics=dynamics, velocity_limits=velocity_limits,
+                   velocity_limit_rate=velocity_limit_rate)
     if dynamics == "fast" and robot_axis is None and not _any_tracer(robot):
         key = (id(robot), tuple(sorted(options.items())))
         cached = _BATCHED_SIMULATORS.get(key)

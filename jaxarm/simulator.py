@@ -43,10 +43,11 @@ import numpy as np
 
 from jaxarm import _packing, sim
 from jaxarm.dynamics import require_nonsingular
-from jaxarm.integrators import check_dt, check_options, warn_if_limits_unstable
+from jaxarm.integrators import (check_dt, check_options, velocity_limits_on, warn_if_limits_unstable,
+                                warn_if_velocity_limits_unstable)
 from jaxarm.robot import Robot
-from jaxarm.sim import (DEFAULT_LIMIT_DAMPING_RATIO, DEFAULT_LIMIT_FREQUENCY, DYNAMICS, FAST_MATH, SimState,
-                        step_rows)
+from jaxarm.sim import (DEFAULT_LIMIT_DAMPING_RATIO, DEFAULT_LIMIT_FREQUENCY, DEFAULT_VELOCITY_LIMIT_RATE, DYNAMICS,
+                        FAST_MATH, SimState, step_rows)
 from jaxarm.structure import RobotStructure, StructureMismatchError
 
 __all__ = ["Simulator", "RobotStructure", "StructureMismatchError"]
@@ -60,8 +61,11 @@ class Simulator:
             to every call).
         dt: default step length [s] (each call may pass its own; traced either way). A concrete dt that
             is not finite and > 0 raises ``ValueError`` naming it (here and at each call).
-        integrator: ``"semi_implicit_euler"`` or ``"rk4"``; substeps: integrator steps per ``dt``.
+        integrator: ``"semi_implicit_euler"``, ``"rk4"`` or ``"implicitfast"`` (``jaxarm.integrators``);
+            substeps: integrator steps per ``dt``.
         limit_frequency, limit_damping_ratio: the joint-limit spring-damper (``jaxarm.physics``).
+        velocity_limits, velocity_limit_rate: the velocity-limit damper, as for ``jaxarm.step`` (default:
+            on under ``"implicitfast"`` only; the rate is traced, the switch static).
         specialise: ``False`` folds nothing (``RobotStructure.generic``; what ``batched_rollout`` runs).
         exclude: fields never folded (e.g. ``("mass", "com")`` to fit them through zero).
         dynamics: ``"fast"`` (the row path) or ``"reference"`` (``vmap`` of the array path; nothing
@@ -71,9 +75,10 @@ class Simulator:
     def __init__(self, robot: Robot, *, dt: float | None = None, integrator: str = "semi_implicit_euler",
                  substeps: int = 1, limit_frequency: float = DEFAULT_LIMIT_FREQUENCY,
                  limit_damping_ratio: float = DEFAULT_LIMIT_DAMPING_RATIO, specialise: bool = True,
-                 exclude=(), dynamics: str = "fast", _caller: str = "Simulator", _robot_axis=None,
-                 _formulation: str | None = None):
-        check_options(_caller, integrator, substeps)
+                 exclude=(), dynamics: str = "fast", velocity_limits: bool | None = None,
+                 velocity_limit_rate: float = DEFAULT_VELOCITY_LIMIT_RATE, _caller: str = "Simulator",
+                 _robot_axis=None, _formulation: str | None = None):
+        check_options(_caller, integrator, substeps, velocity_limits)
         if dt is not None:
             check_dt(_caller, dt)
         if dynamics not in DYNAMICS:
@@ -89,6 +94,8 @@ class Simulator:
                           else RobotStructure.generic(robot, robot_axis=_robot_axis))
         self.dt, self.integrator, self.substeps = dt, integrator, substeps
         self.limit_frequency, self.limit_damping_ratio = limit_frequency, limit_damping_ratio
+        self.velocity_limits = velocity_limits_on(integrator, velocity_limits)
+        self.velocity_limit_rate = velocity_limit_rate
         self.dynamics = dynamics
         self._formulation = _formulation  # one of jaxarm._fast.FORMULATIONS (benchmarks); None: the default
         self._checked = None  # weakref to the last robot that passed the host check
@@ -96,6 +103,8 @@ class Simulator:
         self._packed_steps = {}  # jitted one-step programs of the packed path, per robot layout
         if dt is not None and _robot_axis is None:
             warn_if_limits_unstable(_caller, robot, integrator, dt, substeps, limit_frequency, limit_damping_ratio)
+            warn_if_velocity_limits_unstable(_caller, robot, integrator, dt, substeps, velocity_limits,
+                                             velocity_limit_rate)
 
     def __repr__(self):
         folded = sum(self.structure.count().values())
@@ -153,7 +162,7 @@ class Simulator:
         # the caller's jit) needs the in-program check that flags a mismatching structure.
         static = self._static(robot_axis=robot_axis, keep_trajectory=keep_trajectory,
                               check=self.specialised and _any_tracer(robot), one_step=_one_step)
-        args = (robot, states, taus, dt, self.limit_frequency, self.limit_damping_ratio)
+        args = (robot, states, taus, dt, self.limit_frequency, self.limit_damping_ratio, self.velocity_limit_rate)
         if _any_tracer(args):
             return _rollout(*args, **static)  # inside the caller's transformation: inlined
         try:
@@ -185,7 +194,8 @@ class Simulator:
     def _static(self, **options) -> dict:
         """The static arguments of ``_rollout`` for this simulator, with the call's ``options``."""
         return dict(structure=self.structure, integrator=self.integrator, substeps=self.substeps,
-                    dynamics=self.dynamics, formulation=self._formulation, **options)
+                    dynamics=self.dynamics, formulation=self._formulation, velocity_limits=self.velocity_limits,
+                    **options)
 
     def _one_step_static(self) -> tuple:
         """``_static`` of the packed one-step programs, as sorted (name, value) pairs (hashable)."""
@@ -231,7 +241,8 @@ class Simulator:
             if _any_tracer(robot):  # a robot traced in a jit whose states are not: the general path
                 return None
             self.check(robot, None, "Simulator.step")
-            packed = _packing.pack(robot, (dt, self.limit_frequency, self.limit_damping_ratio))
+            packed = _packing.pack(robot, (dt, self.limit_frequency, self.limit_damping_ratio,
+                                           self.velocity_limit_rate))
             if packed is None:
                 return None
             try:
@@ -313,18 +324,18 @@ def _packed_step_program(kind: str, treedef, shapes, static: tuple):
 
 def _step_unpacking(buffer, q, qd, t, diverged, tau, *, treedef, shapes, static):
     """``_rollout``'s one step with the robot and the step settings read from one packed buffer."""
-    robot, (dt, limit_frequency, limit_damping_ratio) = _packing.unpack(buffer, treedef, shapes, 3)
+    robot, (dt, limit_frequency, limit_damping_ratio, rate) = _packing.unpack(buffer, treedef, shapes, 4)
     final, _ = _rollout(robot, SimState(q=q, qd=qd, t=t, diverged=diverged), tau, dt, limit_frequency,
-                        limit_damping_ratio, **static)
+                        limit_damping_ratio, rate, **static)
     return final.q, final.qd, final.t, final.diverged
 
 
 def _step_state_buffer(robot_buffer, state_buffer, tau, *, n, treedef, shapes, static):
     """``_step_unpacking`` with the state as one (B, 2n + 2) buffer [q | qd | t | diverged] in and out."""
-    robot, (dt, limit_frequency, limit_damping_ratio) = _packing.unpack(robot_buffer, treedef, shapes, 3)
+    robot, (dt, limit_frequency, limit_damping_ratio, rate) = _packing.unpack(robot_buffer, treedef, shapes, 4)
     state = SimState(q=state_buffer[:, :n], qd=state_buffer[:, n:2 * n], t=state_buffer[:, 2 * n],
                      diverged=state_buffer[:, 2 * n + 1] > 0.5)
-    final, _ = _rollout(robot, state, tau, dt, limit_frequency, limit_damping_ratio, **static)
+    final, _ = _rollout(robot, state, tau, dt, limit_frequency, limit_damping_ratio, rate, **static)
     # Packed after a barrier: fused into the concatenate, a 7-DOF step re-evaluates its kinematics once
     # per output column (docs/simulator.md, "Latency").
     final = jax.lax.optimization_barrier(final)
@@ -338,18 +349,21 @@ def _step_state_buffer(robot_buffer, state_buffer, tau, *, n, treedef, shapes, s
 CHECKPOINT_STEPS = True
 
 
-def _rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, structure, integrator, substeps,
-             robot_axis, keep_trajectory, check, dynamics, one_step=False, formulation=None):
+def _rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, velocity_limit_rate=DEFAULT_VELOCITY_LIMIT_RATE,
+             *, structure, integrator, substeps, robot_axis, keep_trajectory, check, dynamics, one_step=False,
+             formulation=None, velocity_limits=False):
     if one_step:  # Simulator.step: taus is one (B, n) slab; the leading axis is added inside the jit
         taus = taus[None]
     if dynamics == "reference":
         return _reference_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio,
                                   robot_axis=robot_axis, keep_trajectory=keep_trajectory, integrator=integrator,
-                                  substeps=substeps)
+                                  substeps=substeps, velocity_limits=velocity_limits,
+                                  velocity_limit_rate=velocity_limit_rate)
     n = structure.dof
     step_all = jax.vmap(
         lambda r, q, v, t, d, u: step_rows(structure, r, q, v, t, d, u, dt, limit_frequency, limit_damping_ratio,
-                                           integrator, substeps, formulation),
+                                           integrator, substeps, formulation, velocity_limits=velocity_limits,
+                                           velocity_limit_rate=velocity_limit_rate),
         in_axes=(robot_axis, 0, 0, 0, 0, 0))
 
     if CHECKPOINT_STEPS:  # under reverse mode each step is recomputed from its carry (no per-step residuals)
@@ -383,10 +397,11 @@ def _rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, s
 
 
 def _reference_rollout(robot, states, taus, dt, limit_frequency, limit_damping_ratio, *, robot_axis,
-                       keep_trajectory, integrator, substeps):
+                       keep_trajectory, integrator, substeps, velocity_limits, velocity_limit_rate):
     batch_last = SimState(q=1, qd=1, t=0, diverged=0)
     options = dict(integrator=integrator, substeps=substeps, limit_frequency=limit_frequency,
-                   limit_damping_ratio=limit_damping_ratio, dynamics="reference")
+                   limit_damping_ratio=limit_damping_ratio, dynamics="reference", velocity_limits=velocity_limits,
+                   velocity_limit_rate=velocity_limit_rate)
     step_all = jax.vmap(lambda r, s, u: sim.step(r, s, u, dt, **options),
                         in_axes=(robot_axis, batch_last, 1), out_axes=batch_last)
 
@@ -404,5 +419,5 @@ def _reference_rollout(robot, states, taus, dt, limit_frequency, limit_damping_r
 
 
 _STATIC = ("structure", "integrator", "substeps", "robot_axis", "keep_trajectory", "check", "dynamics", "one_step",
-           "formulation")
+           "formulation", "velocity_limits")
 _rollout_fast_math = jax.jit(_rollout, static_argnames=_STATIC, compiler_options=FAST_MATH)

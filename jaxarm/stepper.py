@@ -116,7 +116,8 @@ class Stepper:
             check_dt("Simulator.stepper", dt)
             warn_if_limits_unstable("Simulator.stepper", robot, simulator.integrator, dt, simulator.substeps,
                                     simulator.limit_frequency, simulator.limit_damping_ratio)
-        packed = _packing.pack(robot, (dt, simulator.limit_frequency, simulator.limit_damping_ratio))
+        packed = _packing.pack(robot, (dt, simulator.limit_frequency, simulator.limit_damping_ratio,
+                                       simulator.velocity_limit_rate))
         if packed is None:
             dtypes = sorted({str(jnp.result_type(leaf)) for leaf in jax.tree.leaves(robot)})
             raise TypeError(f"Simulator.stepper: the robot's arrays have dtypes {dtypes}; expected one floating "
