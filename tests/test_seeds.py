@@ -97,3 +97,39 @@ def test_seeds_config_errors(tmp_path):
     path.write_text("algo: PPO\n")
     with pytest.raises(ConfigError, match="seeds=4 trains seeds in one vmapped program"):
         load_config(path, ["seeds=4"])
+
+
+class Killed(BaseException):
+    pass
+
+
+# Compiles the vmapped update twice (the killed run and the resumed one): ~30 s of CPU, -m extended.
+@pytest.mark.extended
+def test_killed_multi_seed_run_resumes_from_its_stacked_checkpoint(tmp_path, monkeypatch):
+    from jaxarm.train.run import RunFolder, train
+
+    config = _config(tmp_path, "seeds=2")
+    run = tmp_path / "run"
+    original = RunFolder.write_progress
+
+    def write_then_die(self, timesteps):  # killed right after the run's own progress.json (the last write)
+        original(self, timesteps)
+        if self.path == run:
+            raise Killed(timesteps)
+
+    monkeypatch.setattr(RunFolder, "write_progress", write_then_die)
+    with jax.enable_x64(False), pytest.raises(Killed):
+        train(config, verbose=False)
+    monkeypatch.setattr(RunFolder, "write_progress", original)
+    killed_at = json.loads((run / "progress.json").read_text())["num_timesteps"]
+    assert killed_at == 1280  # the first update at or past checkpoint_freq 1000 (320-step updates)
+    assert not (run / "summary.json").exists()
+    with jax.enable_x64(False):
+        train(config, resume=True, verbose=False)
+    progress = json.loads((run / "progress.json").read_text())
+    assert progress["num_timesteps"] == 1920 and progress["segments"] == [0, killed_at], progress
+    for k in range(2):
+        evals = [e["timesteps"] for e in json.loads((run / f"seed_{k}" / "evaluations.json").read_text())]
+        assert evals == [960, 1920], (k, evals)  # the uninterrupted schedule: 960 (3 updates), then the end
+        assert json.loads((run / f"seed_{k}" / "eval.json").read_text())["train_timesteps"] == 1920
+    assert json.loads((run / "summary.json").read_text())["seeds"] == [3, 4]
