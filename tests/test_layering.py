@@ -183,6 +183,16 @@ def test_the_model_schema_does_not_import_its_adapters():
     assert "jaxarm.model_io.register_file_reader" in [n for _, n in _imported_names(ROOT / "jaxarm" / "urdf.py")]
 
 
+def test_import_jaxarm_deploy_imports_neither_the_trainers_backends_nor_mujoco():
+    """The loop needs torch/SB3 only to train policies (``reach.train``), MuJoCo only to build its plant,
+    matplotlib only to plot: importing the package imports none of them."""
+    out = _python("""
+        import sys, jaxarm.deploy
+        print(sorted({"torch", "stable_baselines3", "sbx", "mujoco", "matplotlib", "tensorboard"} & set(sys.modules)))
+    """)
+    assert out.strip() == "[]", out
+
+
 def test_the_upward_import_check_can_fail(tmp_path, monkeypatch):
     """The parser above sees function-local, relative and importlib imports (a check that cannot fail is none)."""
     module = ROOT / "jaxarm" / "sysid" / "readers.py"  # a real path, so the package is resolved; text replaced
