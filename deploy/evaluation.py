@@ -28,8 +28,7 @@ from jaxarm.envs import core
 from jaxarm.envs.reach import ENV_KWARGS, GOAL_KWARGS, make_core_params
 from jaxarm.sysid.data import with_derivatives
 from jaxarm.sysid.excitation import evaluate as evaluate_trajectory
-from jaxarm.sysid.parameters import robot_to_theta
-from jaxarm.sysid.regressor import base_parameters
+from jaxarm.sysid import base_parameters, robot_to_theta
 from jaxarm.train.baselines import ct_ik_torque, osc_torque
 from jaxarm.train.evaluate import HELD_OUT_SEED, N_TARGETS, summary
 
