@@ -58,9 +58,9 @@ def _cast(robot, dtype):
 
 def load(name: str):
     if name == "panda_urdf":
-        from jaxarm import urdf
+        from jaxarm.robot_data import example_robot_data_path
 
-        path = urdf.example_robot_data_path("robots/panda_description/urdf/panda.urdf")
+        path = example_robot_data_path("robots/panda_description/urdf/panda.urdf")
         return jaxarm.load_urdf(path, tip_link="panda_hand")
     return jaxarm.load_robot(name)
 

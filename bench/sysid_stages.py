@@ -69,7 +69,7 @@ def _bench(name: str) -> dict:
 
 
 def _configs(paths) -> dict:
-    from jaxarm.sysid.cli import load_config, run
+    from jaxarm.sysid.pipeline import load_config, run
 
     times = {}
     for path in paths:
@@ -89,7 +89,7 @@ def _chi2_tol(name: str):
 def _solvers(paths, steps: int = 1000, names=("lm", "optimistix_lm", "lm+chi2=1e-3", "lm+chi2=1e-4")) -> None:
     import numpy as np
 
-    from jaxarm.sysid import cli
+    from jaxarm.sysid import pipeline
     from jaxarm.sysid.config import validate
     from jaxarm.sysid.estimators import fit_consistent, least_squares
     from jaxarm.sysid.regressor import base_parameters, stacked_regressor
@@ -97,10 +97,10 @@ def _solvers(paths, steps: int = 1000, names=("lm", "optimistix_lm", "lm+chi2=1e
     print(f"{'config':14s} {'solver':14s} {'iterations':>10s} {'stopped':20s} {'final loss':>12s} "
           f"{'chi^2 - bound':>14s} {'excess':>9s} {'cold s':>7s} {'warm s':>7s}")
     for path in paths:
-        cfg = validate(cli.load_config(path), warn=lambda text: None)
-        models = cli._models(cfg)
-        data = cli._data(cfg, models.base, progress=False)
-        train, _ = cli._prepare(data.train, cfg)
+        cfg = validate(pipeline.load_config(path), warn=lambda text: None)
+        models = pipeline._models(cfg)
+        data = pipeline._data(cfg, models.base, progress=False)
+        train, _ = pipeline._prepare(data.train, cfg)
         robot = models.base
         W = np.asarray(stacked_regressor(robot, train.q, train.qd, train.qdd))
         y = train.tau.reshape(-1)

@@ -55,7 +55,7 @@ def every_source_module_is_installed():
         raise AssertionError("usage: check_fresh_install.py SOURCE_TREE")
     src, installed = Path(sys.argv[1]), Path(jaxarm.__file__).parent
     expected = {Path(*p.relative_to(src / "jaxarm").parts) for p in (src / "jaxarm").rglob("*.py")}
-    for top in ("envs", "train"):
+    for top in ("envs", "train", "deploy"):
         expected |= {Path(top, *p.relative_to(src / top).parts) for p in (src / top).rglob("*.py")}
     expected |= {Path("models", p.name) for p in (src / "jaxarm" / "models").glob("*.yaml")}
     present = {p.relative_to(installed) for p in installed.rglob("*") if p.suffix in (".py", ".yaml")}

@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     parser.add_argument("--docs", default=str(ROOT / "docs" / "sysid-panda-log.md"))
     args = parser.parse_args(argv)
 
-    from jaxarm.sysid.cli import load_config, run
+    from jaxarm.sysid.pipeline import load_config, run
 
     data = Path(args.data)
     if not (data / "exciting_traj_time.txt").is_file():

@@ -145,7 +145,7 @@ def filters(windows=(201, 251, 301, 401)) -> None:
 
     import yaml
 
-    from jaxarm.sysid.cli import run
+    from jaxarm.sysid.pipeline import run
 
     configs = Path(__file__).resolve().parents[2] / "configs" / "sysid"
     print("config   window  filter bias [SE] (parameter)   max|z| seed 0   held-out RMSE / noise (max)   well-excited max rel. err")

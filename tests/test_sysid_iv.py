@@ -112,7 +112,7 @@ def test_iv_coverage_over_400_draws_on_rrpr(tmp_path):
 
     import yaml
 
-    from jaxarm.sysid.cli import run
+    from jaxarm.sysid.pipeline import run
 
     config = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/sysid/rrpr_iv.yaml").read_text())
     config["free_simulation"] = {"enabled": False}
