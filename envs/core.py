@@ -81,7 +81,7 @@ from jaxarm.structure import RobotStructure
 
 __all__ = ["EnvParams", "EnvState", "make_params", "reset", "step", "autoreset", "observation",
            "observation_size", "observation_slices", "goal_observation", "target_distance", "observation_bounds", "reach_bound",
-           "sampling_limits", "worst_reward", "pack_step", "unpack_step", "STEP_OUTPUTS", "INFO_KEYS", "ACTION_MODES", "OBS_LAYOUT"]
+           "sampling_limits", "worst_reward", "effort", "effort_and_damping", "pack_step", "unpack_step", "STEP_OUTPUTS", "INFO_KEYS", "ACTION_MODES", "OBS_LAYOUT"]
 
 ACTION_MODES = ("torque", "pd")
 OBS_LAYOUT = ("sin_q_revolute", "cos_q_revolute", "q_prismatic", "qd", "tip", "target", "tip_minus_target")
@@ -110,7 +110,9 @@ class EnvParams:
         dynamics: ``"fast"`` (the row form with ``structure`` folded) or ``"reference"``;
         structure: the ``jaxarm.RobotStructure`` of the nominal robot (``"fast"`` only);
         divergence_penalty: floor the per-step reward and penalise divergence (module docstring);
-        distance_bound: an upper bound on the tip-target distance [m] (``2 reach_bound``).
+        distance_bound: an upper bound on the tip-target distance [m] (``2 reach_bound``);
+        velocity_limits: ``jaxarm.sim.step``'s switch (None: the simulator's default for the integrator);
+        pd_implicit_damping: the PD's derivative term as the simulator's implicit damping (``effort_and_damping``).
     """
 
     robot: Robot
@@ -136,6 +138,8 @@ class EnvParams:
     structure: RobotStructure | None = None
     divergence_penalty: bool = False
     distance_bound: float = float("inf")
+    velocity_limits: bool | None = None
+    pd_implicit_damping: bool = False
 
 
 jax.tree_util.register_dataclass(
@@ -144,7 +148,7 @@ jax.tree_util.register_dataclass(
                  "mass_range", "inertia_range", "friction_range", "pd_frequency", "pd_damping",
                  "obs_low", "obs_high"],
     meta_fields=["horizon", "control_dt", "substeps", "integrator", "action_mode", "limit_frequency", "dynamics",
-                 "structure", "divergence_penalty", "distance_bound"],
+                 "structure", "divergence_penalty", "distance_bound", "velocity_limits", "pd_implicit_damping"],
 )
 
 
@@ -200,7 +204,8 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
                 q_noise: float = 0.1, qd_noise: float = 0.1, mass_range=(1.0, 1.0),
                 inertia_range=(1.0, 1.0), friction_range=(1.0, 1.0), pd_frequency: float = 10.0,
                 pd_damping: float = 1.0, limit_frequency: float = 100.0, dynamics: str | None = None,
-                divergence_penalty: bool = False) -> EnvParams:
+                divergence_penalty: bool = False, velocity_limits: bool | None = None,
+                pd_implicit_damping: bool = False) -> EnvParams:
     """Validated ``EnvParams`` (host-side checks; every error names the argument).
 
     Args:
@@ -218,6 +223,10 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
             env step compiles in ~20 s and runs ~50x the reference path's speed; docs/envs.md).
         divergence_penalty: floor the per-step reward at ``worst_reward`` and reward the step that
             diverges ``horizon * worst_reward`` (module docstring; ``jaxarm/Reach-v1``'s default).
+        velocity_limits: enforce ``robot.velocity_limit`` (``jaxarm.sim.step``); None (default): the
+            simulator's default, on under ``integrator="implicitfast"`` and off under the explicit ones.
+        pd_implicit_damping: in the ``"pd"`` mode, the derivative gain acts as the simulator's implicit
+            per-joint damping (``effort_and_damping``; ``jaxarm/Reach-v1``'s default).
         Other arguments: see ``EnvParams``.
 
     Raises:
@@ -233,8 +242,12 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
         raise ValueError(f"integrator={short_repr(integrator)}; expected one of {list(sim.INTEGRATORS)}")
     horizon = _count("horizon", horizon, " (steps per episode)")
     substeps = _count("substeps", substeps, " (physics steps per control step)")
-    if not isinstance(divergence_penalty, (bool, np.bool_)):
-        raise ValueError(f"divergence_penalty={short_repr(divergence_penalty)}; expected True or False")
+    for name, value in (("divergence_penalty", divergence_penalty), ("pd_implicit_damping", pd_implicit_damping)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"{name}={short_repr(value)}; expected True or False")
+    if velocity_limits is not None and not isinstance(velocity_limits, (bool, np.bool_)):
+        raise ValueError(f"velocity_limits={short_repr(velocity_limits)}; expected None (the simulator's default "
+                         "for the integrator), True or False")
     if action_mode == "torque" and not np.all(np.isfinite(np.asarray(robot.effort_limit))):
         raise ValueError(
             f"action_mode='torque' scales actions to effort limits, but robot {robot.name!r} has "
@@ -271,6 +284,8 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
         structure=RobotStructure.of(robot) if dynamics == "fast" else None,
         divergence_penalty=bool(divergence_penalty),
         distance_bound=2.0 * reach_bound(robot) if divergence_penalty else float("inf"),
+        velocity_limits=None if velocity_limits is None else bool(velocity_limits),
+        pd_implicit_damping=bool(pd_implicit_damping),
     )
 
 
@@ -440,10 +455,24 @@ def reset(key: jax.Array, params: EnvParams):
 
 
 def effort(params: EnvParams, sim_state: sim.SimState, action: jax.Array) -> jax.Array:
-    """(n,) commanded effort [N m | N] for a clipped action in [-1, 1]^n (module docstring)."""
+    """(n,) commanded effort [N m | N] for a clipped action in [-1, 1]^n (module docstring); with
+    ``pd_implicit_damping`` the PD's derivative term is not in it (``effort_and_damping``)."""
+    return effort_and_damping(params, sim_state, action)[0]
+
+
+def effort_and_damping(params: EnvParams, sim_state: sim.SimState, action: jax.Array):
+    """(tau, damping): the commanded effort (n,) [N m | N] held over the control step, and the (n,)
+    per-joint damping [N m s/rad | N s/m] the simulator applies implicitly at every sub-step, or None.
+
+    The damping is the PD's derivative gain ``kd = D_jj(q) 2 zeta w`` in the ``"pd"`` mode with
+    ``pd_implicit_damping`` (``jaxarm/Reach-v1``): ``-kd qd'`` then acts on each sub-step's new
+    velocity (``jaxarm.sim.step``'s ``damping``) instead of ``-kd qd`` held for the whole control step,
+    so no gain or coupling between joints can make the derivative term unstable. It is a passive
+    force, like MuJoCo's joint damping, so the effort limits saturate ``tau`` but not it.
+    """
     robot = params.robot
     if params.action_mode == "torque":
-        return action * robot.effort_limit
+        return action * robot.effort_limit, None
     lo, hi = sampling_limits(robot)
     q_star = lo + 0.5 * (action + 1.0) * (hi - lo)
     q, qd = sim_state.q, sim_state.qd
@@ -451,7 +480,10 @@ def effort(params: EnvParams, sim_state: sim.SimState, action: jax.Array) -> jax
     if params.dynamics == "fast":  # both from one pass of the row path's kinematics (docs/envs.md, throughput)
         inertia, gravity = sim.joint_inertia_and_gravity(params.structure, robot, q)
     gains = controllers.inertia_scaled_gains(robot, q, params.pd_frequency, params.pd_damping, joint_inertia=inertia)
-    return controllers.pd_gravity(robot, q, qd, controllers.reference_at(q_star), gains, gravity=gravity)
+    if not params.pd_implicit_damping:
+        return controllers.pd_gravity(robot, q, qd, controllers.reference_at(q_star), gains, gravity=gravity), None
+    stiffness = controllers.Gains(kp=gains.kp, kd=jnp.zeros_like(gains.kd))
+    return controllers.pd_gravity(robot, q, qd, controllers.reference_at(q_star), stiffness, gravity=gravity), gains.kd
 
 
 def step(state: EnvState, action: jax.Array, params: EnvParams):
@@ -468,11 +500,16 @@ def step(state: EnvState, action: jax.Array, params: EnvParams):
         ``action_weight * ||a||^2`` term, for the goal env's ``compute_reward``).
     """
     a = jnp.clip(action.astype(state.target.dtype), -1.0, 1.0)
-    tau = effort(params, state.sim, a)
+    tau, damping = effort_and_damping(params, state.sim, a)
+    extra = {}  # v1's options, passed only when set, so v0's call is the one it always was
+    if params.velocity_limits is not None:
+        extra["velocity_limits"] = params.velocity_limits
+    if damping is not None:
+        extra["damping"] = damping
     sim_next = sim.step(state.robot, state.sim, tau, params.control_dt,
                         integrator=params.integrator, substeps=params.substeps,
                         limit_frequency=params.limit_frequency, dynamics=params.dynamics,
-                        structure=params.structure)
+                        structure=params.structure, **extra)
     steps = state.steps + 1
     tip = end_effector_position(params.robot, sim_next.q)
     distance = jnp.sqrt(jnp.sum((tip - state.target) ** 2))

@@ -59,9 +59,11 @@ ENV_KWARGS = {
 }
 
 
-#: ``jaxarm/Reach-v1``'s kwargs and defaults: v0's, plus the divergence penalty
-#: (``jaxarm.envs.core``, "Divergence penalty").
-ENV_KWARGS_V1 = dict(ENV_KWARGS, divergence_penalty=True)
+#: ``jaxarm/Reach-v1``'s kwargs and defaults: v0's, with the velocity-implicit integrator (velocity limits
+#: on: ``velocity_limits=None`` is the simulator's default for it), the PD's derivative term implicit and
+#: the divergence penalty (``jaxarm.envs.core``, "Divergence penalty").
+ENV_KWARGS_V1 = dict(ENV_KWARGS, integrator="implicitfast", velocity_limits=None, pd_implicit_damping=True,
+                     divergence_penalty=True)
 
 
 def resolve_robot(robot: str | Path | Robot) -> Robot:
