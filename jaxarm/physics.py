@@ -20,7 +20,8 @@ import jax
 import jax.numpy as jnp
 
 __all__ = ["saturate", "may_touch_limit", "limit_torque", "limit_damping_slope", "friction", "friction_slope",
-           "velocity_limit_torque", "velocity_limit_slope", "all_finite", "guard_divergence"]
+           "velocity_limit_torque", "velocity_limit_side", "velocity_limit_branch_torque", "velocity_limit_slope",
+           "all_finite", "guard_divergence"]
 
 
 def _is_number(x) -> bool:
@@ -105,9 +106,27 @@ def velocity_limit_torque(qd, velocity_limit, effective_inertia, rate):
     return -(effective_inertia * rate) * excess
 
 
-def velocity_limit_slope(qd, velocity_limit, effective_inertia, rate):
-    """``-d velocity_limit_torque / d qd``: ``m_j c`` beyond the velocity limit, else 0."""
-    return jnp.where(jnp.abs(qd) > velocity_limit, effective_inertia * rate, 0.0)
+def velocity_limit_side(qd, velocity_limit):
+    """+1 where ``qd > v``, -1 where ``qd < -v``, else 0 (float, like ``qd``): which branch of the
+    velocity-limit damper acts at ``qd``."""
+    one = jnp.ones_like(qd)
+    return jnp.where(qd > velocity_limit, one, jnp.where(qd < -velocity_limit, -one, 0.0 * one))
+
+
+def velocity_limit_branch_torque(qd, velocity_limit, effective_inertia, rate, side):
+    """The velocity-limit damper on a given branch ``side`` (``velocity_limit_side``): ``-m_j c (qd -
+    side v)`` where ``side != 0``, else 0. Equal to ``velocity_limit_torque`` where ``side`` is the
+    branch of ``qd`` itself; continued linearly past the limit otherwise. The velocity-implicit step
+    evaluates it on the branch of its predicted velocity (``jaxarm.integrators``), so a joint that
+    crosses its limit during a step is braked in that step."""
+    active = side != 0
+    limit = jnp.where(active, velocity_limit, 0.0)  # no inf * 0 where the branch is off
+    return jnp.where(active, -(effective_inertia * rate) * (qd - side * limit), 0.0)
+
+
+def velocity_limit_slope(side, effective_inertia, rate):
+    """``-d velocity_limit_branch_torque / d qd``: ``m_j c`` on an active branch (``side != 0``), else 0."""
+    return jnp.where(side != 0, effective_inertia * rate, 0.0)
 
 
 def friction(qd, viscous, coulomb, coulomb_velocity):

@@ -70,9 +70,10 @@ FAST_MATH = {"xla_cpu_enable_fast_math": True}
 DEFAULT_LIMIT_FREQUENCY = 300.0
 DEFAULT_LIMIT_DAMPING_RATIO = 1.0
 # Rate c [1/s] of the velocity-limit damper (jaxarm.physics.velocity_limit_torque): the excess over the
-# limit decays as e' = -c e (time constant 1 ms); against a constant load F a joint settles F / (m_j c)
-# above its limit (docs/simulator.md, "Implicit integrator and velocity limits").
-DEFAULT_VELOCITY_LIMIT_RATE = 1000.0
+# limit decays as e' = -c e (time constant 0.1 ms; by 1 / (1 + h c) per implicit step); against a constant
+# load F a joint settles F / (m_j c) above its limit. 1e3 lets the Panda's wrist settle 2x above its
+# limit under full effort, 1e4 about 1.1x (docs/simulator.md, "Implicit integrator and velocity limits").
+DEFAULT_VELOCITY_LIMIT_RATE = 1e4
 _STEPPERS = STEPPERS  # kept for callers of the old name
 
 
@@ -190,19 +191,23 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
                                   limit_damping_ratio)
            - bias_force(robot, q, qd)
            - physics.friction(qd, robot.viscous, robot.coulomb, robot.coulomb_velocity))
-    if velocity_limits:
-        rhs = rhs + physics.velocity_limit_torque(qd, robot.velocity_limit, effective_inertia, velocity_limit_rate)
     if damping is not None:
         rhs = rhs - damping * qd
     if h is None:
+        if velocity_limits:
+            rhs = rhs + physics.velocity_limit_torque(qd, robot.velocity_limit, effective_inertia, velocity_limit_rate)
         return jsl.cho_solve(factor, rhs)
     slope = (physics.friction_slope(qd, robot.viscous, robot.coulomb, robot.coulomb_velocity)
              + physics.limit_damping_slope(q, robot.q_lower, robot.q_upper, effective_inertia, limit_frequency,
                                            limit_damping_ratio))
-    if velocity_limits:
-        slope = slope + physics.velocity_limit_slope(qd, robot.velocity_limit, effective_inertia, velocity_limit_rate)
     if damping is not None:
         slope = slope + damping
+    if velocity_limits:  # on the branch of the velocity predicted without the damper (integrators docstring)
+        predicted = jax.lax.stop_gradient(qd + h * jsl.cho_solve(factor, rhs))
+        side = physics.velocity_limit_side(predicted, robot.velocity_limit)
+        rhs = rhs + physics.velocity_limit_branch_torque(qd, robot.velocity_limit, effective_inertia,
+                                                         velocity_limit_rate, side)
+        slope = slope + physics.velocity_limit_slope(side, effective_inertia, velocity_limit_rate)
     slope = jnp.broadcast_to(slope, qd.shape)
     return jsl.cho_solve(jsl.cho_factor(D + jnp.diag(h * slope), lower=True), rhs)
 
@@ -231,17 +236,28 @@ def _accel_rows_value(structure, robot, qs, vs, taus, limit_frequency, limit_dam
     inertia = {j: 1.0 / inverse_diagonal[j] for j in limited}
     limits = _velocity_limit_rows(robot) if velocity_limits else None
     rhs = _rhs_rows(model, qs, vs, taus, inertia, limit_frequency, limit_damping_ratio, damping,
-                    velocity_limit_rate, limits)
+                    velocity_limit_rate, limits if h is None else None)
     forces = tuple(r - b for r, b in zip(rhs, bias))
-    factor = L
+    factor, sides = L, None
     if h is not None:  # the velocity-implicit step: (D + h K) qdd = rhs - bias
+        if limits is not None:  # the damper's branch at the velocity predicted without it
+            predicted = _fast.cholesky_solve_factored(L, forces)
+            sides = tuple(jax.lax.stop_gradient(physics.velocity_limit_side(v + h * a, limit))
+                          for v, a, limit in zip(vs, predicted, limits))
+            forces = tuple(f + x for f, x in zip(forces, _branch_rows(vs, limits, inertia, velocity_limit_rate, sides)))
         slope = _slope_rows(model, qs, vs, inertia, limit_frequency, limit_damping_ratio, damping,
-                            velocity_limit_rate, limits)
+                            velocity_limit_rate, sides)
         shifted = tuple(tuple(_add_rows(D[i][j], h * slope[i]) if i == j and not _is_zero(slope[i]) else D[i][j]
                               for j in range(model.dof)) for i in range(model.dof))
         factor = _fast.cholesky_factor(shifted)
     qdd = _fast.cholesky_solve_factored(factor, forces)
-    return (qdd, L, factor, inertia) if with_factor else qdd
+    return (qdd, L, factor, inertia, sides) if with_factor else qdd
+
+
+def _branch_rows(vs, limits, inertia, rate, sides):
+    """The velocity-limit damper of each joint on the branch ``sides[j]`` (``physics.velocity_limit_branch_torque``)."""
+    return tuple(physics.velocity_limit_branch_torque(v, limit, inertia[j], rate, side)
+                 for j, (v, limit, side) in enumerate(zip(vs, limits, sides)))
 
 
 def _is_zero(x) -> bool:
@@ -283,7 +299,7 @@ def _rhs_rows(model, qs, vs, taus, effective_inertia, limit_frequency, limit_dam
 
 
 def _slope_rows(model, qs, vs, effective_inertia, limit_frequency, limit_damping_ratio, damping=None,
-                velocity_limit_rate=None, velocity_limit=None):
+                velocity_limit_rate=None, sides=None):
     """The diagonal ``K_jj = d(friction + limit damper + velocity-limit damper + damping_j qd_j) / d qd_j``
     per joint (Python 0.0 where nothing depends on the velocity)."""
     slopes = []
@@ -292,9 +308,8 @@ def _slope_rows(model, qs, vs, effective_inertia, limit_frequency, limit_damping
         terms = [physics.friction_slope(v, model.viscous[j], model.coulomb[j], model.coulomb_velocity),
                  physics.limit_damping_slope(q, model.q_lower[j], model.q_upper[j], effective_inertia.get(j),
                                              limit_frequency, limit_damping_ratio)]
-        if velocity_limit is not None:
-            terms.append(physics.velocity_limit_slope(v, velocity_limit[j], effective_inertia[j],
-                                                      velocity_limit_rate))
+        if sides is not None:
+            terms.append(physics.velocity_limit_slope(sides[j], effective_inertia[j], velocity_limit_rate))
         if damping is not None:
             terms.append(damping[j])
         total = 0.0
@@ -321,8 +336,8 @@ def _accel_rows_jvp(structure, formulation, velocity_limits, primals, tangents):
     if any(structure.telescoping or ()):
         value = lambda *args: _accel_rows_value(structure, *args, formulation, velocity_limits)
         return jax.jvp(value, primals, tangents)
-    qdd, L, factor, inertia = _accel_rows_value(structure, robot, qs, vs, taus, w, zeta, h, damping, rate, formulation,
-                                                velocity_limits, with_factor=True)
+    qdd, L, factor, inertia, sides = _accel_rows_value(structure, robot, qs, vs, taus, w, zeta, h, damping, rate,
+                                                       formulation, velocity_limits, with_factor=True)
     n, dtype = len(qs), qs[0].dtype
     d_inertia = {}
     if inertia:
@@ -334,8 +349,15 @@ def _accel_rows_jvp(structure, formulation, velocity_limits, primals, tangents):
         two_t = lambda r, q, y: 2.0 * _fast.kinetic_energy_rows(structure.view(r), q, y)
         y_dD_y = jax.vmap(lambda y: jax.jvp(lambda r, q: two_t(r, q, y), (robot, qs), (d_robot, d_qs))[1])(ys)
         d_inertia = {j: inertia[j] ** 2 * y_dD_y[i] for i, j in enumerate(limited)}
-    limits = (lambda r: _velocity_limit_rows(r)) if velocity_limits else (lambda r: None)
-    rhs = lambda r, q, v, u, m, w_, z_, c_, k_: _rhs_rows(structure.view(r), q, v, u, m, w_, z_, c_, k_, limits(r))
+    # the velocity limits: the plain damper under the explicit integrators, the branch one (sides fixed) here
+    plain = (lambda r: _velocity_limit_rows(r)) if velocity_limits and h is None else (lambda r: None)
+
+    def rhs(r, q, v, u, m, w_, z_, c_, k_):
+        total = _rhs_rows(structure.view(r), q, v, u, m, w_, z_, c_, k_, plain(r))
+        if sides is None:
+            return total
+        return [a + b for a, b in zip(total, _branch_rows(v, _velocity_limit_rows(r), m, k_, sides))]
+
     _, d_rhs = jax.jvp(rhs, (robot, qs, vs, taus, inertia, w, zeta, damping, rate),
                        (d_robot, d_qs, d_vs, d_taus, d_inertia, d_w, d_zeta, d_damping, d_rate))
     tau_id = lambda r, q, v: _fast.inverse_dynamics_rows(structure.view(r), q, v, qdd)
@@ -343,7 +365,7 @@ def _accel_rows_jvp(structure, formulation, velocity_limits, primals, tangents):
     d_forces = [a - b for a, b in zip(d_rhs, d_tau_id)]
     if h is not None:
         slope = lambda r, q, v, m, w_, z_, c_, k_: [
-            jnp.asarray(x, dtype) for x in _slope_rows(structure.view(r), q, v, m, w_, z_, c_, k_, limits(r))]
+            jnp.asarray(x, dtype) for x in _slope_rows(structure.view(r), q, v, m, w_, z_, c_, k_, sides)]
         k, d_k = jax.jvp(slope, (robot, qs, vs, inertia, w, zeta, damping, rate),
                          (d_robot, d_qs, d_vs, d_inertia, d_w, d_zeta, d_damping, d_rate))
         d_forces = [f - (h * dk + d_h * kk) * a for f, dk, kk, a in zip(d_forces, d_k, k, qdd)]
