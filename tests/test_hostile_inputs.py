@@ -584,3 +584,75 @@ def test_eval_of_a_damaged_model_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("jaxarm-eval: error: ") and "best_model.zip: not a readable SB3 save" in err
     assert err.count("\n") == 1
+
+
+# --- 8. trust boundaries: SB3 saves load without unpickling code ---
+
+
+class _Payload:
+    """Unpickling this creates a marker file (what a crafted run folder's payload could do)."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.marker),))
+
+
+def _plant(save, key, payload):
+    """Rewrite the zip's ``data`` JSON with ``payload`` cloudpickled under ``key`` (as SB3 stores objects)."""
+    import base64
+    import json
+    import zipfile
+
+    import cloudpickle
+
+    with zipfile.ZipFile(save) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(members["data"])
+    data[key] = {":type:": "<class 'object'>", ":serialized:": base64.b64encode(cloudpickle.dumps(payload)).decode()}
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(save, "w") as archive:
+        for name, content in members.items():
+            archive.writestr(name, content)
+
+
+def test_sb3_saves_load_without_running_their_pickled_entries(tmp_path):
+    """Before: SB3's load cloudpickle-loaded every ``:serialized:`` entry of a save's ``data``, so a
+    crafted checkpoint.zip or best_model.zip ran its payload on --resume or jaxarm-eval."""
+    import warnings
+
+    pytest.importorskip("stable_baselines3")
+    from jaxarm.envs import register_envs
+    from jaxarm.envs.sb3 import JaxVecEnv
+    from jaxarm.train.sb3 import algo_class, load_model
+
+    register_envs()
+    config = {"algo": "PPO", "policy": "MlpPolicy", "seed": 0, "her": False, "her_kwargs": {},
+              "algo_kwargs": {"n_steps": 8, "batch_size": 8, "policy_kwargs": {"net_arch": [4]}},
+              "env_id": "jaxarm/Reach-v0", "env_kwargs": {"robot": "planar2", "horizon": 10}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = algo_class("PPO")("MlpPolicy", JaxVecEnv(2, "jaxarm/Reach-v0", robot="planar2", horizon=10),
+                                  seed=0, device="cpu", **config["algo_kwargs"])
+    model.ep_info_buffer = __import__("collections").deque([{"r": -1.5, "l": 10, "t": 0.1}])
+    clean = tmp_path / "clean.zip"
+    model.save(clean)
+    marker = tmp_path / "payload-ran"
+    # A payload in place of entries the run rebuilds from its config (policy class, spaces, schedule).
+    for key in ("policy_class", "observation_space", "lr_schedule", "clip_range"):
+        save = tmp_path / f"{key}.zip"
+        save.write_bytes(clean.read_bytes())
+        _plant(save, key, _Payload(marker))
+        loaded = load_model(save, config)
+        assert not marker.exists(), key
+        assert type(loaded.policy).__name__ == "ActorCriticPolicy" and loaded.n_steps == 8
+    # The episode statistics are plain data: read, but by an unpickler that builds nothing else.
+    assert list(load_model(clean, config).ep_info_buffer) == [{"r": -1.5, "l": 10, "t": 0.1}]
+    for key in ("ep_info_buffer", "unknown_entry"):
+        save = tmp_path / f"{key}.zip"
+        save.write_bytes(clean.read_bytes())
+        _plant(save, key, _Payload(marker))
+        with pytest.raises(CheckpointError, match=f"{key}.*not loaded"):
+            load_model(save, config)
+        assert not marker.exists(), key

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["train", "load_model", "load_policy", "algo_class", "check_checkpoint", "check_saved_model", "MODEL_SUFFIX"]
+__all__ = ["train", "load_model", "safe_load", "load_policy", "algo_class", "check_checkpoint", "check_saved_model", "MODEL_SUFFIX"]
 
 MODEL_SUFFIX = ".zip"
 
@@ -123,14 +123,107 @@ def check_checkpoint(path: Path, config: dict) -> None:
 
 
 def load_model(path: Path, config: dict, env=None):
-    """Load a saved SB3/SBX model of the config's algo (HER models need an env: a 1-env batch by default)."""
-    if env is None and config["her"]:
+    """Load a saved SB3/SBX model of the config's algo (``safe_load``; HER models need an env: a 1-env
+    batch by default).
+
+    Raises:
+        CheckpointError: the file is damaged, or (SB3) holds a pickled entry this run cannot rebuild.
+    """
+    if env is None and (config["her"] or not config["algo"].startswith("sbx.")):
         from jaxarm.envs.sb3 import JaxVecEnv
 
-        env = JaxVecEnv(1, config["env_id"], **config["env_kwargs"])
+        env = JaxVecEnv(1, config["env_id"], **config["env_kwargs"])  # its spaces rebuild the saved ones
+    return safe_load(path, config, env)
+
+
+# An SB3 save's ``data`` member is JSON in which objects JSON cannot hold are cloudpickled
+# (":serialized:"). SB3's own way round unpickling is ``custom_objects``: a value given there is used
+# instead of the pickled one. ``safe_load`` gives one for every pickled entry it finds: the run's own
+# values (a model built from config.yaml and the env, never set up), or the state SB3 rebuilds on
+# load anyway (``_setup_model`` recomputes lr_schedule; ``force_reset`` drops _last_obs; ``learn``
+# resets the episode starts); SB3 loads the ``.pth`` weights with ``torch.load(weights_only=True)``.
+_RESET_ON_LOAD = {"lr_schedule": None, "_last_obs": None, "_last_original_obs": None}
+# Plain data kept across a resume (the rollout/ep_* statistics' windows): read by an unpickler that
+# builds nothing but these types, so a crafted entry cannot run code.
+_DATA_ONLY = ("ep_info_buffer", "ep_success_buffer")
+_DATA_GLOBALS = {("collections", "deque"), ("numpy", "dtype"), ("numpy._core.multiarray", "scalar"),
+                 ("numpy.core.multiarray", "scalar"), ("numpy._core.numeric", "_frombuffer"),
+                 ("numpy.core.numeric", "_frombuffer"), ("builtins", "float"), ("builtins", "int")}
+
+
+def _data_only_loads(raw: bytes):
+    """``pickle.loads`` that refuses any global but the plain-data ones of ``_DATA_GLOBALS``."""
+    import io
+    import pickle
+
+    class DataOnly(pickle.Unpickler):
+        def find_class(self, module, name):
+            if (module, name) not in _DATA_GLOBALS:
+                raise pickle.UnpicklingError(f"global {module}.{name} refused (not plain data)")
+            return super().find_class(module, name)
+
+    return DataOnly(io.BytesIO(raw)).load()
+
+
+def safe_load(path: Path, config: dict, env):
+    """``Algo.load(path, env)`` for the config's algo without unpickling any code from the file.
+
+    SB3 (PPO/SAC/TD3, HER): every cloudpickled entry of the save's ``data`` JSON is replaced through
+    SB3's ``custom_objects`` by the run's own value (policy class, spaces, schedules, buffer
+    classes, train frequency, action noise from config.yaml and ``env``), by the state SB3
+    rebuilds on load, or read by a plain-data unpickler (episode statistics); the weights load with
+    ``torch.load(weights_only=True)`` (SB3's default). An entry none of these covers is refused.
+    ``replay_buffer.pkl`` is a plain pickle and is not read here.
+
+    SBX keeps its parameters (flax train states, with optax's functions) as cloudpickled entries
+    of ``data``: nothing can rebuild them, so an SBX save is loaded by SBX and runs what it holds
+    (docs/errors.md, "Trust boundaries"). Only load run folders you trust.
+
+    Raises:
+        CheckpointError: the file is not an intact save (``check_saved_model``), holds a pickled
+            entry this function cannot rebuild, or SB3 cannot load it.
+    """
+    import base64
+    import json
+    import zipfile
+
+    from jaxarm.errors import CheckpointError
+
     check_saved_model(path, config["algo"])
-    kwargs = {} if config["algo"].startswith("sbx.") else {"device": "cpu"}
-    return algo_class(config["algo"]).load(str(path), env=env, **kwargs)
+    Algo = algo_class(config["algo"])
+    if config["algo"].startswith("sbx."):
+        return Algo.load(str(path), env=env)
+    with zipfile.ZipFile(path) as archive:
+        data = json.loads(archive.read("data"))
+    pickled = [key for key, value in data.items() if isinstance(value, dict) and ":serialized:" in value]
+    import warnings
+
+    with warnings.catch_warnings():  # its constructor's advice (batch size vs a 1-env batch) is not for this use
+        warnings.simplefilter("ignore")
+        fresh = Algo(config["policy"], env, seed=int(config["seed"]), device="cpu", _init_setup_model=False,
+                     **_algo_kwargs(config, env))
+    custom = {}
+    for key in pickled:
+        if key in _RESET_ON_LOAD:
+            custom[key] = _RESET_ON_LOAD[key]
+        elif key == "_last_episode_starts":
+            custom[key] = np.ones((env.num_envs,), dtype=bool)
+        elif key in _DATA_ONLY:
+            try:
+                custom[key] = _data_only_loads(base64.b64decode(data[key][":serialized:"]))
+            except Exception as err:  # noqa: BLE001 (UnpicklingError, binascii.Error, EOFError, ...)
+                raise CheckpointError(f"{path}: data entry {key!r} is not plain data ({str(err)[:200]}); "
+                                      "not loaded (it could run code)") from None
+        elif key in vars(fresh):
+            custom[key] = getattr(fresh, key)
+        else:
+            raise CheckpointError(f"{path}: data entry {key!r} is pickled and this run cannot rebuild it from "
+                                  "config.yaml; not loaded (unpickling it could run code). A save written by "
+                                  "jaxarm-train with this SB3 version has none such")
+    try:
+        return Algo.load(str(path), env=env, device="cpu", custom_objects=custom)
+    except Exception as err:  # intact zip (check_saved_model) but unusable content
+        raise CheckpointError(f"{path}: cannot be loaded ({type(err).__name__}: {str(err)[:300]})") from err
 
 
 def load_policy(path: Path, config: dict):
@@ -217,9 +310,12 @@ def train(folder) -> None:
         ckpt = run_dir / "checkpoint.zip"
         if folder.resumed:
             try:
-                model = Algo.load(str(ckpt), env=env, tensorboard_log=str(run_dir / "tb"), **device)
+                model = safe_load(ckpt, config, env)
+                model.tensorboard_log = str(run_dir / "tb")
                 if (run_dir / "replay_buffer.pkl").exists():
                     model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+            except CheckpointError:
+                raise
             except Exception as err:  # intact zip (check_checkpoint) but unusable content
                 raise CheckpointError(f"{ckpt}: cannot be resumed ({type(err).__name__}: {str(err)[:300]})") from err
         else:

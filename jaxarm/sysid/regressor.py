@@ -61,20 +61,51 @@ def _stacked(robot, qs, qds, qdds):
     return per_sample.reshape(-1, per_sample.shape[-1])
 
 
-def stacked_regressor(robot: Robot, qs, qds, qdds, chunk: int = 128) -> jax.Array:
+#: Sample count from which ``stacked_regressor`` shows a progress bar by default.
+PROGRESS_FROM = 100_000
+
+
+def stacked_regressor(robot: Robot, qs, qds, qdds, chunk: int = 128, progress: bool | None = None) -> np.ndarray:
     """(N n, 13 n) regressor rows of N samples, sample-major (rows ``k n .. k n + n - 1``).
+
+    The rows are written chunk by chunk into one host array of the robot's dtype, so the memory
+    needed is the result itself (``N n 13 n`` numbers) plus one chunk; ``check_regressor_memory``
+    (``jaxarm.sysid.config``) refuses a size above its limit before anything is built.
 
     Args:
         qs, qds, qdds: (N, n) joint positions, velocities, accelerations.
-        chunk: samples per compiled call; inputs are padded to a multiple of it so that one
+        chunk: samples per compiled call; the last chunk is padded to it so that one
             compilation per robot structure serves every N.
+        progress: a tqdm bar (on stderr) naming the result's size; ``None``: from
+            ``PROGRESS_FROM`` samples on (a large log takes minutes and must not look like a hang).
+
+    Returns:
+        numpy array of ``robot.mass.dtype``.
     """
-    qs, qds, qdds = (jnp.asarray(x, dtype=robot.mass.dtype) for x in (qs, qds, qdds))
-    count = qs.shape[0]
-    pad = (-count) % chunk
-    padded = [jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]) for x in (qs, qds, qdds)]
-    blocks = [_stacked(robot, *(x[k: k + chunk] for x in padded)) for k in range(0, count + pad, chunk)]
-    return jnp.concatenate(blocks)[: count * robot.dof]
+    dtype = np.dtype(robot.mass.dtype)
+    qs, qds, qdds = (np.asarray(x, dtype=dtype) for x in (qs, qds, qdds))
+    count, n = qs.shape[0], robot.dof
+    for name, x in (("qs", qs), ("qds", qds), ("qdds", qdds)):
+        if x.ndim != 2 or x.shape != (count, n):
+            raise ValueError(f"stacked_regressor: {name} has shape {x.shape}; expected ({count}, {n}) like qs")
+    columns = 13 * n
+    out = np.empty((count * n, columns), dtype=dtype)
+    if progress is None:
+        progress = count >= PROGRESS_FROM
+    from tqdm.auto import tqdm
+
+    size = out.nbytes / 2**30
+    with tqdm(total=count, desc=f"regressor rows ({count * n} x {columns}, {size:.2f} GiB)", unit="sample",
+              disable=not progress, leave=False) as bar:
+        for start in range(0, count, chunk):
+            stop = min(start + chunk, count)
+            block = [x[start:stop] for x in (qs, qds, qdds)]
+            if stop - start < chunk:  # pad with the last sample: one compiled shape for every N
+                block = [np.concatenate([x, np.repeat(x[-1:], chunk - (stop - start), axis=0)]) for x in block]
+            rows = np.asarray(_stacked(robot, *block))
+            out[start * n: stop * n] = rows[: (stop - start) * n]
+            bar.update(stop - start)
+    return out
 
 
 def random_samples(robot: Robot, count: int, seed: int = 0, velocity_scale: float = 1.0,
@@ -143,6 +174,25 @@ def _label(name, coeffs, dep_names, digits=6):
     return " ".join(terms)
 
 
+#: Size [bytes] of the float64 columns considered above which ``base_parameters`` works on the
+#: triangular factor of W instead of copies of W (the result is the same up to round-off, which
+#: may pick another of equally valid base sets where columns tie).
+_TALL_BYTES = 2**28
+
+
+def _triangular_factor(W, columns, rows: int = 2**16) -> np.ndarray:
+    """(min(m, p), p) float64 R with ``R^T R = Wc^T Wc`` for ``Wc = W[:, columns]`` (m rows), by QR
+    of stacked chunks (``R_k = qr([R_{k-1}; W_k])``: Demmel, Grigori, Hoemmen & Langou 2012,
+    "Communication-optimal parallel and sequential QR and LU factorizations", SIAM J. Sci. Comput.
+    34(1)). Exactly zero columns stay exactly zero (Householder reflections map 0 to 0)."""
+    R = np.zeros((0, len(columns)))
+    for start in range(0, W.shape[0], rows):
+        block = np.asarray(W[start:start + rows][:, columns], dtype=np.float64)
+        R = scipy.linalg.qr(np.concatenate([R, block]), mode="r", check_finite=False)[0]
+        R = R[: min(R.shape)]
+    return R
+
+
 def base_parameters(robot: Robot, W=None, *, columns=None, samples: int = 200, seed: int = 0,
                     tol: float = 1e-9) -> BaseParameters:
     """Base parameters by QR with column pivoting of a stacked regressor.
@@ -160,9 +210,12 @@ def base_parameters(robot: Robot, W=None, *, columns=None, samples: int = 200, s
     names = parameter_names(robot)
     if W is None:
         W = stacked_regressor(robot, *random_samples(robot, samples, seed))
-    W = np.asarray(W, dtype=np.float64)
+    W = np.asarray(W)
     columns = np.arange(W.shape[1]) if columns is None else np.asarray(columns)
-    Wc = W[:, columns]
+    # Only W^T W matters (column norms, pivoted QR, singular values: all invariant under W -> Q^T W),
+    # so a tall W is first reduced to its triangular factor, chunk by chunk (memory: one chunk).
+    tall = W.shape[0] * len(columns) * 8 > _TALL_BYTES
+    Wc = _triangular_factor(W, columns) if tall else np.asarray(W[:, columns], np.float64)
     norms = np.linalg.norm(Wc, axis=0)
     scale_ref = max(float(norms.max()), 1e-300)
     zero = norms <= 1e-12 * scale_ref
