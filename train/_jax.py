@@ -27,7 +27,7 @@ from jaxarm import sim
 from jaxarm.envs import core
 
 __all__ = ["make_task", "BatchTask", "mlp_init", "mlp_apply", "obs_stats_init", "obs_stats_update",
-           "normalize", "constrain", "save_tree", "load_tree", "TrainLog", "HeldOut"]
+           "normalize", "constrain", "per_device", "save_tree", "load_tree", "TrainLog", "HeldOut"]
 
 
 def _float32(tree):
@@ -160,6 +160,22 @@ def constrain(tree, mesh, axis: int = 0):
     from jaxarm.sharding import batch_sharding
 
     return jax.lax.with_sharding_constraint(tree, batch_sharding(mesh, axis))
+
+
+def per_device(fn, mesh):
+    """``fn`` of arrays that all carry the batch on axis 0, run by each device of ``mesh`` on its
+    own rows (``jax.shard_map``); ``fn`` itself when ``mesh`` is None. For functions whose rows are
+    independent (the envs' step), so the result is ``fn``'s, with no collective inside."""
+    if mesh is None:
+        return fn
+    from jax.sharding import PartitionSpec
+
+    from jaxarm.sharding import BATCH_AXIS
+
+    spec = PartitionSpec(BATCH_AXIS)
+    # check_vma=False: under vmap (seeds) the check trips on the envs' replicated constants (JAX 0.10).
+    return lambda *args: jax.shard_map(fn, mesh=mesh, in_specs=(spec,) * len(args), out_specs=spec,
+                                       check_vma=False)(*args)
 
 
 # --- held-out evaluation inside jit ---

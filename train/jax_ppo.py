@@ -98,6 +98,11 @@ def _shuffle(key, n: int):
     return jnp.argsort(jax.random.bits(key, (n,), jnp.uint32))
 
 
+def _normalize_adv(adv):
+    """A minibatch's advantages to zero mean and unit standard deviation."""
+    return (adv - adv.mean()) / (adv.std() + 1e-8)
+
+
 def _gaussian_logp(a, mean, log_std):
     log_std = _jax.lead(log_std, a)
     return jnp.sum(-0.5 * ((a - mean) / jnp.exp(log_std)) ** 2 - log_std - 0.5 * math.log(2 * math.pi), axis=-1)
@@ -170,6 +175,9 @@ class PPO:
         actor = lambda p, o: _jax.mlp_apply(p["actor"], _jax.normalize(stats, o), act)
         critic = lambda p, o: _jax.mlp_apply(p["critic"], _jax.normalize(stats, o), act)[..., 0]
         nets = {k: state[k] for k in ("actor", "critic", "log_std")}
+        # Split over a mesh, each device steps (and autoresets) its own envs: the autoreset's "has
+        # any episode ended" is then decided per device, not by an all-reduce on every step.
+        env_batch_step = _jax.per_device(task.step, self.mesh)
 
         def env_step(carry, _):
             keys, states, obs, ep_ret, key = carry
@@ -177,7 +185,7 @@ class PPO:
             mean, value = actor(nets, obs), critic(nets, obs)
             a = mean + _jax.lead(jnp.exp(nets["log_std"]), mean) * jax.random.normal(k, mean.shape)
             logp = _gaussian_logp(a, mean, nets["log_std"])
-            keys, states, next_obs, last_obs, r, term, trunc, info = task.step(keys, states, a)
+            keys, states, next_obs, last_obs, r, term, trunc, info = env_batch_step(keys, states, a)
             done = term | trunc
             # Time-limit truncation: bootstrap from the ended episode's last observation.
             r_boot = r + gamma * critic(nets, last_obs) * trunc
@@ -205,7 +213,7 @@ class PPO:
             mean = actor(p, mb["obs"])
             logp = _gaussian_logp(mb["a"], mean, p["log_std"])
             ratio = jnp.exp(logp - mb["logp"])
-            adv = (mb["adv"] - mb["adv"].mean()) / (mb["adv"].std() + 1e-8)
+            adv = _normalize_adv(mb["adv"]) if self.mesh is None else mb["adv"]  # split: normalised in epoch()
             clip = kw["clip_range"]
             pg = -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - clip, 1 + clip) * adv))
             vf = 0.5 * jnp.mean((critic(p, mb["obs"]) - mb["ret"]) ** 2)
@@ -223,6 +231,11 @@ class PPO:
         def epoch(carry, k):
             perm = _shuffle(k, self.per_update)
             mbs = jax.tree.map(lambda x: x[perm].reshape((kw["n_minibatches"], -1) + x.shape[1:]), batch)
+            if self.mesh is not None:
+                # Split over the mesh: every device holds the whole shuffled batch here (jit gathers
+                # it for the shuffle), so each minibatch's advantages are normalised now, without the
+                # two all-reduces per minibatch that normalising a split minibatch takes.
+                mbs = dict(mbs, adv=jax.vmap(_normalize_adv)(mbs["adv"]))
             mbs = _jax.constrain(mbs, self.mesh, axis=1)  # split each minibatch over the mesh (if any)
             return jax.lax.scan(minibatch, carry, mbs)
 

@@ -275,7 +275,7 @@ class RunFolder:
         Entries that were in the folder before the run are kept. Returns True if it removed."""
         import shutil
 
-        if self.resumed or self._new_entries_of is None:
+        if self.resumed or self._new_entries_of is None or not self.writer:  # only process 0 wrote anything
             return False
         valuable = ("progress.json", "evaluations.json")
         if any((self.path / name).exists() for name in valuable) or any(self.path.glob("*_model.*")) \
