@@ -74,8 +74,9 @@ def check_saved_model(path: Path, algo: str = "PPO") -> None:
     """Raise ``CheckpointError`` unless ``path`` is an intact SB3/SBX save of ``algo``. Nothing is
     unpickled: the zip's CRCs, its ``data`` JSON and (SB3) its ``policy.pth`` member are read.
 
-    This catches truncated and garbage files; it does not make a crafted file safe. An SB3 save
-    holds cloudpickled objects, so loading one runs code (docs/errors.md, "Run folders are code").
+    This catches truncated and garbage files; it does not make a crafted file safe: ``safe_load``
+    unpickles no code from an SB3 save, but SBX saves and replay buffers are pickles
+    (docs/errors.md, "Trust boundaries").
     """
     import json
     import zipfile
