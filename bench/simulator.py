@@ -4,6 +4,7 @@ Run from the repository root (tooling, not installed with the package)::
 
     python bench/simulator.py                                 # rrpr, puma560, panda; float32 Euler; batch 4096
     python bench/simulator.py --models rrpr --dtypes float32 float64 --integrators semi_implicit_euler rk4
+    python bench/simulator.py --integrators semi_implicit_euler implicitfast --calls Simulator --no-mjx --no-latency
 
 It is a script, not a test: the numbers depend on the machine and its load (the load average is
 recorded with every run). It writes ``results.json`` and ``table.md`` to ``--out``
@@ -60,8 +61,10 @@ from _timing import best_time
 from jaxarm import _fast, sim, simulator as simulator_module
 from jaxarm.mjcf import to_mjcf
 
-MJ_INTEGRATOR = {"semi_implicit_euler": "Euler", "rk4": "RK4"}
+MJ_INTEGRATOR = {"semi_implicit_euler": "Euler", "rk4": "RK4", "implicitfast": "implicitfast"}
 CALLS = ("batched_rollout", "Simulator", "Simulator in user jit", "closed over")
+# The traced step settings of _rollout after dt: limit frequency, limit damping ratio, velocity-limit rate.
+_SETTINGS = (sim.DEFAULT_LIMIT_FREQUENCY, sim.DEFAULT_LIMIT_DAMPING_RATIO, sim.DEFAULT_VELOCITY_LIMIT_RATE)
 
 
 def _cast(robot, dtype):
@@ -82,15 +85,14 @@ def _programs(call, robot, simulator, dt, integrator):
     if call == "batched_rollout":  # the public function's own jit, robot traced
         generic = jaxarm.Simulator(robot, integrator=integrator, specialise=False)
         static = dict(structure=generic.structure, integrator=integrator, substeps=1, robot_axis=None,
-                      keep_trajectory=False, check=False, dynamics="fast")
-        fn = lambda r, s, u: simulator_module._rollout_fast_math.lower(r, s, u, dt, sim.DEFAULT_LIMIT_FREQUENCY,
-                                                                       sim.DEFAULT_LIMIT_DAMPING_RATIO, **static)
+                      keep_trajectory=False, check=False, dynamics="fast", velocity_limits=generic.velocity_limits)
+        fn = lambda r, s, u: simulator_module._rollout_fast_math.lower(r, s, u, dt, *_SETTINGS, **static)
         return fn, True
     if call == "Simulator":  # exactly the program Simulator.rollout runs at top level
         static = dict(structure=simulator.structure, integrator=integrator, substeps=1, robot_axis=None,
-                      keep_trajectory=False, check=False, dynamics="fast", formulation=simulator._formulation)
-        fn = lambda r, s, u: simulator_module._rollout_fast_math.lower(r, s, u, dt, sim.DEFAULT_LIMIT_FREQUENCY,
-                                                                       sim.DEFAULT_LIMIT_DAMPING_RATIO, **static)
+                      keep_trajectory=False, check=False, dynamics="fast", formulation=simulator._formulation,
+                      velocity_limits=simulator.velocity_limits)
+        fn = lambda r, s, u: simulator_module._rollout_fast_math.lower(r, s, u, dt, *_SETTINGS, **static)
         return fn, True
     if call == "Simulator in user jit":
         return (lambda r, s, u: jax.jit(user).lower(r, s, u)), False
@@ -111,7 +113,7 @@ def bench_jax(call, robot, dtype, integrator, batch, steps, dt, repeats, formula
     compiled = lower(robot, states, taus).compile()
     compile_s = time.perf_counter() - t0
     if call in ("batched_rollout", "Simulator"):
-        args = (robot, states, taus, dt, sim.DEFAULT_LIMIT_FREQUENCY, sim.DEFAULT_LIMIT_DAMPING_RATIO)
+        args = (robot, states, taus, dt, *_SETTINGS)
         run = lambda: compiled(*args)[0]
     elif call == "closed over":
         run = lambda: compiled(states, taus)

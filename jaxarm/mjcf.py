@@ -19,6 +19,9 @@ Approximations (documented in docs/simulator.md):
 * Coulomb friction becomes ``frictionloss``, MuJoCo's constraint-based dry friction,
   which is not our smooth ``f_c tanh(qd / v_c)``; trajectories agree only with ``coulomb = 0``.
 * Joint ranges become MuJoCo limit constraints (soft, solver-based), not our spring-damper.
+* ``velocity_limit`` is not exported: MuJoCo has no joint velocity limit (compare with
+  ``velocity_limits=False`` or infinite limits). ``integrator="implicitfast"`` is MuJoCo's
+  ``implicitfast``, the scheme of ours of the same name (damping implicit, Coriolis explicit).
 * MuJoCo's ``Euler`` integrator treats joint damping implicitly unless the ``eulerdamp``
   flag is disabled (``eulerdamp=False`` here), which makes it our semi-implicit Euler.
 

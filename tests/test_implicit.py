@@ -252,7 +252,37 @@ def _gradient_case(name):
     return robot, q, qd, tau, damping
 
 
-GRADIENT_MODELS = ["planar2", pytest.param("rrpr", marks=pytest.mark.extended)]
+# Gradients through rollouts compile for about a minute on a shared 2-core machine: extended tier; the
+# default tier checks one step's forward-mode derivative (test_one_step_tangent_matches_reference).
+GRADIENT_MODELS = [pytest.param("planar2", marks=pytest.mark.extended), pytest.param("rrpr", marks=pytest.mark.extended)]
+
+
+def test_one_step_tangent_matches_reference_and_finite_differences():
+    """One implicit step of planar2 past a limit and over its velocity limits, Coulomb friction and damping=:
+    the fast route's JVP rule against the reference route's autodiff and central differences, along one
+    direction in (q, qd, tau, damping, mass)."""
+    robot, q, qd, tau, damping = _gradient_case("planar2")
+    rng = np.random.default_rng(5)
+    x = (q, qd, tau, damping, robot.mass)
+    direction = tuple(jnp.asarray(rng.normal(size=np.shape(a))) for a in x)
+
+    def next_state(dynamics):
+        def f(q_, qd_, u, b, m):
+            s = sim.step(robot.replace_unchecked(mass=m), sim.init_state(robot, q_, qd_), u, 2e-3,
+                         integrator="implicitfast", dynamics=dynamics, damping=b)
+            return jnp.concatenate([s.q, s.qd])
+        return jax.jit(lambda *a: jax.jvp(f, a, direction))
+
+    fast_step = next_state("fast")
+    _, fast = fast_step(*x)
+    _, reference = next_state("reference")(*x)
+    np.testing.assert_allclose(np.asarray(fast), np.asarray(reference), rtol=GRADIENT_TOL, atol=GRADIENT_TOL)
+    eps = 1e-6
+    plus = fast_step(*[a + eps * d for a, d in zip(x, direction)])[0]
+    minus = fast_step(*[a - eps * d for a, d in zip(x, direction)])[0]
+    fd = (np.asarray(plus) - np.asarray(minus)) / (2 * eps)
+    np.testing.assert_allclose(np.asarray(fast), fd, rtol=FD_TOL, atol=FD_TOL * (1 + np.abs(fd).max()))
+    assert np.abs(np.asarray(fast)).max() > 1e-3
 
 
 def _loss(dynamics, robot, q, qd, tau, damping, steps=3, dt=2e-3):

@@ -39,7 +39,17 @@
 #       phi2 [s/rad] 5.1181   9.0657   10.136    5.5903   8.3469   17.133    10.336
 #       phi3 [rad/s] 0.039533 0.025882 -0.04607  0.036194 0.026226 -0.021047 0.0035526
 #   * Armature: 0. The identified model has no rotor-inertia term (Gaz et al. identify from the
-#     joint torque sensors' readings and their M(q) holds link inertia only).
+#     joint torque sensors' readings and their M(q) holds link inertia only). It also matches the
+#     torque interface: Franka's FCI commands a desired link-side torque (tau_J_d, as the joint torque
+#     sensors measure it) that the joint's own torque loop tracks, so a model of commanded torque to
+#     link motion has no rotor term (our reading of frankaemika.github.io/docs). The one published
+#     armature is MuJoCo Menagerie's
+#     franka_emika_panda/panda.xml (github.com/google-deepmind/mujoco_menagerie, commit 1b428b0):
+#     armature="0.1" (kg m^2) and damping="1" on every arm joint, a simulation choice for its position
+#     actuators, not a measurement. For a Menagerie-like arm: robot.replace(armature=jnp.full(7, 0.1)).
+#     The stiffness that made the bare model diverge (0.04 kg m^2 wrists under 12-87 N m) is handled by
+#     integrator="implicitfast" and the velocity limits below (docs/simulator.md, "Implicit integrator
+#     and velocity limits").
 #   * Limits: Franka's "Limits for Panda" table on the same page: q_min, q_max, qd_max and
 #     tau_j,max [87, 87, 87, 87, 12, 12, 12] N m (stored here in degrees; the loader converts).
 #     q_min/q_max [rad]: [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973] /

@@ -28,7 +28,11 @@
 #     config/ur5e/joint_limits.yaml: position +-360 deg on every joint, speed 180 deg/s on every joint,
 #     torque 150 N m (joints 1-3) and 28 N m (joints 4-6) ("Max. joint torques" article). The ROS file
 #     halves the elbow's range to +-180 deg for planning only; the hardware range +-360 deg is used.
-#   * Friction, armature (reflected rotor inertia): not published by UR; 0 here (not invented).
+#   * Friction, armature (reflected rotor inertia): not published by UR; 0 here (not invented). MuJoCo
+#     Menagerie's universal_robots_ur5e/ur5e.xml (github.com/google-deepmind/mujoco_menagerie, commit
+#     1b428b0) sets armature="0.1" (kg m^2) on every joint, with damping 200 (joints 1-3) and 15 (4-6)
+#     N m s/rad: simulation choices for its position actuators, not UR's numbers. For a Menagerie-like
+#     arm: robot.replace(armature=jnp.full(6, 0.1)).
 #   * Base: DH frame 0 is UR's base frame (ROS base_link_inertia), which is ROS base_link rotated by
 #     180 deg about z. Tool: DH frame 6 is the tool flange (ROS tool0); tool = identity.
 #   * The base link itself (ROS base_mass 4.0 kg, "might be incorrect") does not move and is not modelled.
