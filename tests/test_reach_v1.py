@@ -53,7 +53,7 @@ def test_v0_defaults_are_as_documented_and_v1_adds_only_its_options():
         gym.make("jaxarm/Reach-v0", robot="planar2", divergence_penalty=True)
 
 
-@pytest.mark.parametrize("action_mode", ["torque", "pd"])
+@pytest.mark.parametrize("action_mode", ["torque", pytest.param("pd", marks=pytest.mark.extended)])
 def test_v0_rewards_follow_the_formula_on_states_stepped_by_sim(action_mode):
     """Reach-v0's rewards for fixed actions: ``-||tip - target|| - 0.01 ||a||^2`` on the states that
     ``jaxarm.sim.step`` gives with v0's options (semi-implicit Euler, 4 x 5 ms, limit frequency 100),
@@ -111,16 +111,23 @@ def test_v1_ids_are_registered_for_make_and_make_vec():
     for env_id, cls in ((V1, "ReachVectorEnvV1"), (GOAL_V1, "ReachGoalVectorEnvV1")):
         venv = gym.make_vec(env_id, num_envs=3, robot="planar2", horizon=4)
         assert type(venv).__name__ == cls and venv.single_env.params.divergence_penalty
-        venv.reset(seed=5)
-        single = gym.make(env_id, robot="planar2", horizon=4).unwrapped
-        single.reset(seed=6)  # env 1 of the batch
-        actions = np.random.default_rng(1).uniform(-1, 1, (4, 3, 2))
-        for a in actions:
-            _, rewards, *_ = venv.step(a)
-            assert rewards[1] == pytest.approx(single.step(a[1])[1], abs=1e-6)
+        assert venv.single_env.params.integrator == "implicitfast" and venv.single_env.params.pd_implicit_damping is True
 
 
+@pytest.mark.extended
 @pytest.mark.parametrize("env_id", [V1, GOAL_V1])
+def test_v1_make_vec_reproduces_single_envs(env_id):
+    venv = gym.make_vec(env_id, num_envs=3, robot="planar2", horizon=4)
+    venv.reset(seed=5)
+    single = gym.make(env_id, robot="planar2", horizon=4).unwrapped
+    single.reset(seed=6)  # env 1 of the batch
+    actions = np.random.default_rng(1).uniform(-1, 1, (4, 3, 2))
+    for a in actions:
+        _, rewards, *_ = venv.step(a)
+        assert rewards[1] == pytest.approx(single.step(a[1])[1], abs=1e-6)
+
+
+@pytest.mark.parametrize("env_id", [V1, pytest.param(GOAL_V1, marks=pytest.mark.extended)])
 def test_v1_passes_gymnasium_and_sb3_checkers(env_id):
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -186,7 +193,7 @@ def test_core_penalty_on_a_nan_action_and_the_floor():
     """Through the core (the jitted trainers' path): a non-finite action diverges the arm on its first step
     and is rewarded ``horizon * worst``; v0's core gives a finite ordinary reward."""
     robot = jaxarm.load_robot("planar2")
-    for penalty in (False, True):
+    for penalty in (True,):  # v0's core on a NaN action: tests/test_envs.py
         params = core.make_params(robot, horizon=7, divergence_penalty=penalty)
         _, state = core.reset(jax.random.PRNGKey(0), params)
         _, _, reward, terminated, _, info = jax.jit(core.step)(state, jnp.full((2,), jnp.nan), params)
