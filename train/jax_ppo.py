@@ -220,9 +220,27 @@ class PPO:
             ent = jnp.sum(p["log_std"] + 0.5 * math.log(2 * math.pi * math.e))
             return pg + kw["vf_coef"] * vf - kw["ent_coef"] * ent, (pg, vf)
 
+        def split_grads(p, mb):
+            """The gradient of a minibatch split over the mesh, as the mean of the gradients of its
+            per-device chunks (equal sizes: the same mean loss). Each device differentiates its own
+            chunk; the mean over the chunk axis of one flat vector (gradient, policy and value
+            loss) is then the single all-reduce ``jit`` inserts, where the gradient's pytree would
+            be one collective per leaf (gloo runs each on its own)."""
+            from jax.flatten_util import ravel_pytree
+
+            n_dev = self.mesh.devices.size
+            chunks = _jax.constrain(jax.tree.map(lambda x: x.reshape((n_dev, -1) + x.shape[1:]), mb), self.mesh)
+            (_, (pg, vf)), grads = jax.vmap(jax.value_and_grad(loss_fn, has_aux=True), in_axes=(None, 0))(p, chunks)
+            flat = jax.vmap(lambda g, a, b: jnp.concatenate([ravel_pytree(g)[0], a[None], b[None]]))(grads, pg, vf)
+            flat = jnp.mean(flat, axis=0)
+            return ravel_pytree(p)[1](flat[:-2]), flat[-2], flat[-1]
+
         def minibatch(carry, mb):
             p, opt_state = carry
-            (_, (pg, vf)), grads = jax.value_and_grad(loss_fn, has_aux=True)(p, mb)
+            if self.mesh is None:
+                (_, (pg, vf)), grads = jax.value_and_grad(loss_fn, has_aux=True)(p, mb)
+            else:
+                grads, pg, vf = split_grads(p, mb)
             updates, opt_state = self.opt.update(grads, opt_state, p)
             import optax
 
