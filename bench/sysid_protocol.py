@@ -238,8 +238,8 @@ def mass_directions(robot) -> tuple:
 
     n = robot.dof
     theta = np.asarray(robot_to_theta(robot))
-    unit = np.asarray(robot_to_theta(robot.replace(mass=jnp.ones_like(robot.mass))))
-    zero = np.asarray(robot_to_theta(robot.replace(mass=jnp.zeros_like(robot.mass))))
+    unit = np.asarray(robot_to_theta(robot.replace_unchecked(mass=jnp.ones_like(robot.mass))))
+    zero = np.asarray(robot_to_theta(robot.replace_unchecked(mass=jnp.zeros_like(robot.mass))))
     B = np.zeros((13 * n, n))
     for i in range(n):  # link i's 10 entries scale with its own mass only
         B[10 * i: 10 * i + 10, i] = unit[10 * i: 10 * i + 10] - zero[10 * i: 10 * i + 10]
