@@ -88,7 +88,7 @@ def test_jitted_trainer_config_errors(tmp_path):
         _config(tmp_path, "jax.APG", "total_timesteps=10000")
     with pytest.raises(ConfigError, match="truncation=-1"):
         _config(tmp_path, "jax.APG", "algo_kwargs.truncation=-1")
-    with pytest.raises(ConfigError, match="env_id must be 'jaxarm/Reach-v0'"):
+    with pytest.raises(ConfigError, match="env_id must be one of \\['jaxarm/Reach-v0'"):
         _config(tmp_path, "jax.APG", "env_id=jaxarm/ReachGoal-v0")
 
 
