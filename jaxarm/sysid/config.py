@@ -20,12 +20,14 @@ Two kinds of data, and the model key says which model it is:
 from __future__ import annotations
 
 import copy
+import math
 import sys
 
 from jaxarm import errors as _errors
 from jaxarm.errors import short_repr
 
-__all__ = ["ConfigError", "validate", "check_enough_rows", "check_regressor_memory", "REGRESSOR_BYTES_LIMIT", "load_model",
+__all__ = ["ConfigError", "validate", "check_enough_rows", "check_regressor_memory", "REGRESSOR_BYTES_LIMIT", "run_memory_estimate",
+           "regressor_bytes", "PEAK_FACTOR", "load_model",
            "ESTIMATORS", "LEAST_SQUARES", "SOLVERS"]
 
 ESTIMATORS = ("ols", "wls", "iv", "simulation_error")
@@ -343,19 +345,57 @@ def check_enough_rows(what, samples, dof, parameters):
                           "(a longer log, less decimation, or a shorter filter window)")
 
 
-#: Largest stacked regressor a run builds [bytes]; above it the run is refused with the estimate.
+#: Largest estimated peak memory of a run [bytes] (``run_memory_estimate``); above it the run is
+#: refused up front with the estimate.
 REGRESSOR_BYTES_LIMIT = 8 * 2**30
+#: Peak resident memory of a least-squares run per byte of its training regressor, measured with
+#: ``/usr/bin/time -v jaxarm-sysid`` on rrpr CSV logs (docs/errors.md, "Limits on work"): the
+#: regressor, its base columns, the least-squares fit's copies of them.
+PEAK_FACTOR = 3.0
+#: What a run holds besides the regressors [bytes]: the interpreter, JAX and the compiled code.
+BASE_BYTES = 2**30
 
 
-def check_regressor_memory(what, samples, dof, limit=REGRESSOR_BYTES_LIMIT) -> int:
-    """The float64 stacked regressor's size for ``samples`` samples (``samples * dof * 13 dof * 8``
-    bytes), refused up front when above ``limit`` instead of running out of memory later."""
-    size = int(samples) * dof * 13 * dof * 8
-    if size > limit:
-        raise ConfigError(f"{what}: {samples} samples after the filter and data.filter.decimate need a "
-                          f"{size / 2**30:.1f} GiB regressor ({samples} x {dof} rows x {13 * dof} columns, float64), "
-                          f"above the {limit / 2**30:.0f} GiB limit; raise data.filter.decimate")
+def regressor_bytes(samples, dof) -> int:
+    """Size of the float64 stacked regressor of ``samples`` samples: ``samples * dof * 13 dof * 8`` bytes."""
+    return int(samples) * dof * 13 * dof * 8
+
+
+def run_memory_estimate(samples, dof, extra_samples=0) -> int:
+    """Estimated peak memory [bytes] of a run whose training regressor has ``samples`` samples,
+    plus ``extra_samples`` in regressors built besides it (a separate held-out log):
+    ``BASE_BYTES + PEAK_FACTOR * regressor + held-out regressor``."""
+    return int(BASE_BYTES + PEAK_FACTOR * regressor_bytes(samples, dof) + regressor_bytes(extra_samples, dof))
+
+
+def check_regressor_memory(what, samples, dof, limit=None, extra_samples=0) -> int:
+    """The float64 stacked regressor's size [bytes] (``regressor_bytes``); the run is refused up
+    front, with its estimated peak (``run_memory_estimate``), when that estimate is above ``limit``,
+    instead of running out of memory after minutes. ``limit``: default ``REGRESSOR_BYTES_LIMIT``.
+
+    Raises:
+        ConfigError: naming ``what``, the sample count, the regressor's size, the estimated peak,
+            the limit and the fix (``data.filter.decimate``).
+    """
+    limit = REGRESSOR_BYTES_LIMIT if limit is None else limit
+    size = regressor_bytes(samples, dof)
+    peak = run_memory_estimate(samples, dof, extra_samples)
+    if peak > limit:
+        held = f" (+ {extra_samples} held-out)" if extra_samples else ""
+        raise ConfigError(f"{what}: {samples}{held} samples after the filter and data.filter.decimate need a "
+                          f"{size / 2**30:.1f} GiB regressor ({samples} x {dof} rows x {13 * dof} columns, float64) "
+                          f"and an estimated {peak / 2**30:.1f} GiB peak memory for the run, above the "
+                          f"{limit / 2**30:.3g} GiB limit (jaxarm.sysid.config.REGRESSOR_BYTES_LIMIT); raise "
+                          f"data.filter.decimate to at least {_decimation_needed(samples, dof, extra_samples, limit)}x "
+                          "its value or shorten the log")
     return size
+
+
+def _decimation_needed(samples, dof, extra_samples, limit) -> int:
+    """Smallest factor k such that ``samples / k`` (and ``extra_samples / k``) fit under ``limit``."""
+    room = limit - BASE_BYTES
+    need = PEAK_FACTOR * regressor_bytes(samples, dof) + regressor_bytes(extra_samples, dof)
+    return math.ceil(need / room) if room > 0 else 0
 
 
 def load_model(key, value):

@@ -177,7 +177,7 @@ def _rows(robot, prepared) -> list[_Rows]:
     check_regressor_memory("data.logs", sum(len(d) for d in prepared), robot.dof)
     out = []
     for d in prepared:
-        W = np.asarray(stacked_regressor(robot, d.q, d.qd, d.qdd))
+        W = stacked_regressor(robot, d.q, d.qd, d.qdd)  # numpy already: no copy
         out.append(_Rows(t=d.t, q=d.q, qd=d.qd, qdd=d.qdd, tau=d.tau, W=W))
     return out
 

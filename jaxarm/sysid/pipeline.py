@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -37,6 +38,7 @@ import numpy as np
 import yaml
 
 from jaxarm.sysid.config import LEAST_SQUARES, ConfigError, check_enough_rows, check_regressor_memory, validate
+from jaxarm.sysid.config import regressor_bytes, run_memory_estimate
 from jaxarm.sysid.config import load_model as _load_model
 
 __all__ = ["run", "load_config", "ConfigError"]
@@ -237,6 +239,33 @@ def _samples_line(what, logged, kept, cfg, filtered):
 
 # ---------------------------------------------------------------- stage 3a: least squares, IV, consistent fit
 
+def _compressed(W, y, dof, weights=None, rows=2**15):
+    """(W', y') with ``|W' theta - y'|^2 = |w (W theta - y)|^2`` and ``|y'| = |w y|``, of
+    ``p + 1`` rows padded with zero rows to a multiple of ``dof`` (``w``: ``weights`` tiled over
+    the samples; None: ones).
+
+    ``fit_consistent`` uses only the triangular factor of ``w W``, ``Q^T w y`` and ``|w y|``; this
+    is the triangular factor of ``[w W, w y]``, built chunk by chunk (``R_k = qr([R_{k-1}; B_k])``:
+    Demmel, Grigori, Hoemmen & Langou 2012, SIAM J. Sci. Comput. 34(1)), so the fit gets a
+    (p + 1)-row problem with the same objective instead of copying, weighting and factoring the
+    whole regressor (three regressor-sized arrays).
+    """
+    import scipy.linalg
+
+    p = W.shape[1]
+    w = np.ones(dof) if weights is None else np.asarray(weights, np.float64)
+    R = np.zeros((0, p + 1))
+    rows = max(1, rows // dof) * dof  # whole samples per chunk, so the joint weights tile it
+    for start in range(0, W.shape[0], rows):
+        stop = min(start + rows, W.shape[0])
+        rw = np.tile(w, (stop - start) // dof)[:, None]
+        block = np.concatenate([W[start:stop] * rw, y[start:stop, None] * rw], axis=1)
+        R = scipy.linalg.qr(np.concatenate([R, block]), mode="r", check_finite=False)[0][: p + 1]
+    pad = -R.shape[0] % dof
+    R = np.concatenate([R, np.zeros((pad, p + 1))])
+    return R[:, :p], R[:, p]
+
+
 def _linear(cfg, models, data, out, report, progress):
     import jax.numpy as jnp
 
@@ -252,14 +281,25 @@ def _linear(cfg, models, data, out, report, progress):
     for log in (data.train, data.heldout):
         _check_filter_use(cfg, log)
     train_p, kept = _prepare(data.train, cfg)
-    held_p, held_kept = _prepare(data.heldout, cfg)
-    for what, prepared in (("training log", train_p), ("held-out log", held_p)):
-        check_regressor_memory(what, len(prepared), dof)
-    W = np.asarray(stacked_regressor(true, train_p.q, train_p.qd, train_p.qdd))
+    # No held-out log: the held-out figures are on the training log, whose regressor is built once.
+    same = data.heldout is data.train
+    held_p, held_kept = (train_p, kept) if same else _prepare(data.heldout, cfg)
+    extra = 0 if same else len(held_p)
+    check_regressor_memory("training log" if same else "training and held-out logs", len(train_p), dof,
+                           extra_samples=extra)
+    peak = run_memory_estimate(len(train_p), dof, extra)
+    if progress:
+        print(f"jaxarm-sysid: {len(train_p)}{'' if same else f' + {len(held_p)} held-out'} samples x {dof} joints: "
+              f"regressor {regressor_bytes(len(train_p), dof) / 2**30:.2f} GiB, estimated peak memory "
+              f"{peak / 2**30:.2f} GiB", file=sys.stderr, flush=True)
+    bar = None if progress else False  # stacked_regressor's own rule: a bar from PROGRESS_FROM samples on
+    W = stacked_regressor(true, train_p.q, train_p.qd, train_p.qdd, progress=bar)
     y = train_p.tau.reshape(-1)
     bp = base_parameters(true, W)
     check_enough_rows("training log", len(train_p), dof, bp.count)
-    Wb = np.asarray(bp.base_regressor(W))
+    # The base columns once, as the JAX array the estimators take (no second, host copy of them
+    # while the least-squares fit runs), shared with the held-out predictions below.
+    Wb = jnp.asarray(bp.base_regressor(W))
     ls = est.least_squares(Wb, y, dof, weighted=estimator in ("wls", "iv"))
     ls_name = "WLS" if ls.weighted else "OLS"
     estimate, Zb, iv_fit = ls, None, None
@@ -279,7 +319,7 @@ def _linear(cfg, models, data, out, report, progress):
     # the two-stage form |P_Z w (W theta - y)|^2 (P_Z: projection on the weighted instruments).
     weights = 1.0 / estimate.joint_sigma if estimate.weighted else None
     if Zb is None:
-        W_fit, y_fit, w_fit = W, y, weights
+        (W_fit, y_fit), w_fit = _compressed(W, y, dof, weights), None
     else:
         w = np.tile(weights, len(train_p))
         Qz, _ = np.linalg.qr(Zb * w[:, None])
@@ -297,12 +337,13 @@ def _linear(cfg, models, data, out, report, progress):
     rse = estimate.std / np.maximum(np.abs(estimate.theta), 1e-300)
     identified = theta_to_robot(true, jnp.asarray(fit.theta))
 
-    Wh = np.asarray(stacked_regressor(true, held_p.q, held_p.qd, held_p.qdd))
+    Wh = W if same else stacked_regressor(true, held_p.q, held_p.qd, held_p.qdd, progress=bar)
+    Whb = Wb if same else bp.base_regressor(Wh)
     tau_meas = data.heldout.tau[held_kept]      # the logged (unfiltered) efforts at the kept samples
-    pred_est = (np.asarray(bp.base_regressor(Wh)) @ estimate.theta).reshape(-1, dof)
+    pred_est = np.asarray(Whb @ estimate.theta).reshape(-1, dof)
     preds = {"least squares" if estimator != "iv" else "IV": pred_est}
     if estimator == "iv":
-        preds["least squares"] = (np.asarray(bp.base_regressor(Wh)) @ ls.theta).reshape(-1, dof)
+        preds["least squares"] = np.asarray(Whb @ ls.theta).reshape(-1, dof)
     preds["consistent"] = (Wh @ fit.theta).reshape(-1, dof)
     preds["prior"] = (Wh @ models.prior_theta).reshape(-1, dof)
     rmse = {name: torque_rmse(p, tau_meas) for name, p in preds.items()}
@@ -328,7 +369,7 @@ def _linear(cfg, models, data, out, report, progress):
         # The filter's own distortion: noise-free positions and efforts through the same filter
         # and weights. What is left is bias, in units of the standard errors.
         clean_p, _ = _prepare(sd.SysIdData(t=data.train_clean.t, q=data.train_clean.q, tau=data.train_clean.tau), cfg)
-        Wc = np.asarray(bp.base_regressor(np.asarray(stacked_regressor(true, clean_p.q, clean_p.qd, clean_p.qdd))))
+        Wc = bp.base_regressor(stacked_regressor(true, clean_p.q, clean_p.qd, clean_p.qdd, progress=bar))
         wc = np.tile(1.0 / estimate.joint_sigma, len(clean_p))
         theta_c = np.linalg.lstsq(Wc * wc[:, None], clean_p.tau.reshape(-1) * wc, rcond=None)[0]
         filter_bias = (theta_c - base_true) / estimate.std
@@ -373,11 +414,11 @@ def _linear(cfg, models, data, out, report, progress):
     plot_torques(out / "torque_prediction.png", held_p.t, tau_meas,
                  {k: v for k, v in preds.items() if k != "prior"})
     if cfg["coverage"]["draws"] > 0:
-        _coverage(cfg, models, data, bp, Wh, tau_meas, Zb, estimate.weighted, out, report, progress)
+        _coverage(cfg, models, data, bp, Whb, tau_meas, Zb, estimate.weighted, out, report, progress)
     return identified, theta_to_robot(true, jnp.asarray(models.prior_theta))
 
 
-def _coverage(cfg, models, data, bp, Wh, tau_meas, Zb, weighted, out, report, progress):
+def _coverage(cfg, models, data, bp, Whb, tau_meas, Zb, weighted, out, report, progress):
     from jaxarm.sysid import coverage as cov
     from jaxarm.sysid import data as sd
     from jaxarm.sysid.estimators import instrumental_variables
@@ -392,14 +433,13 @@ def _coverage(cfg, models, data, bp, Wh, tau_meas, Zb, weighted, out, report, pr
                                             torque_noise=float(dcfg["torque_noise"]), seed=noise_seed,
                                             derivatives=dcfg["derivatives"])
         d, _ = _prepare(noisy, cfg)
-        Wd = np.asarray(stacked_regressor(true, d.q, d.qd, d.qdd))
-        return np.asarray(bp.base_regressor(Wd)), d.tau.reshape(-1)
+        return bp.base_regressor(stacked_regressor(true, d.q, d.qd, d.qdd, progress=False)), d.tau.reshape(-1)
 
     # IV: the run's own instruments for every draw (a simulation of the run's estimate: no
     # noise of any draw in it).
     estimate = None if Zb is None else (lambda Wb, y: instrumental_variables(Wb, y, Zb, true.dof, weighted=True))
     result = cov.standard_error_coverage(
-        draw, base_true, cfg["seed"] + 1000 + np.arange(draws), heldout_regressor=np.asarray(bp.base_regressor(Wh)),
+        draw, base_true, cfg["seed"] + 1000 + np.arange(draws), heldout_regressor=Whb,
         heldout_tau=tau_meas, noise_floor=data.noise_floor, dof=true.dof, weighted=weighted, estimate=estimate,
         progress=progress)
     report.metrics["coverage"] = cov.summary(result)
