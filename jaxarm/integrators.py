@@ -19,7 +19,9 @@ rows (the fast row path).
   a derivative of the bias and an LU factorisation instead of a Cholesky of a symmetric ``D + h K``
   (MuJoCo's ``implicit`` integrator keeps it; MuJoCo documentation, "Computation > Numerical
   integration", https://mujoco.readthedocs.io/en/stable/computation/index.html#numerical-integration).
-  Its ``accel`` takes the step: ``accel(q, qd, h) = (D + h K)^-1 (...)``.
+  Its ``accel`` takes the step: ``accel(q, qd, h) = (D + h K)^-1 (...)``. The one-sided velocity-limit
+  damper is piecewise linear: it is taken on the branch of the velocity predicted without it, then refined
+  once over the joints whose solved velocity crosses their limit (``jaxarm.sim``).
 
 Hairer, Lubich & Wanner, *Geometric Numerical Integration* (2006), ch. I and VI; Hairer & Wanner,
 *Solving Ordinary Differential Equations II* (1996), ch. IV (linearly implicit Euler).

@@ -70,10 +70,15 @@ FAST_MATH = {"xla_cpu_enable_fast_math": True}
 DEFAULT_LIMIT_FREQUENCY = 300.0
 DEFAULT_LIMIT_DAMPING_RATIO = 1.0
 # Rate c [1/s] of the velocity-limit damper (jaxarm.physics.velocity_limit_torque): the excess over the
-# limit decays as e' = -c e (time constant 0.1 ms; by 1 / (1 + h c) per implicit step); against a constant
-# load F a joint settles F / (m_j c) above its limit. 1e3 lets the Panda's wrist settle 2x above its
-# limit under full effort, 1e4 about 1.1x (docs/simulator.md, "Implicit integrator and velocity limits").
-DEFAULT_VELOCITY_LIMIT_RATE = 1e4
+# limit decays as e' = -c e (by 1 / (1 + h c) per implicit step: 1/1251 at h = 1.25 ms, close to a clamp);
+# against a constant load F a joint settles F / (m_j c) above its limit, i.e. its own acceleration a_j
+# divided by c. Light wrists reach a_j ~ 2e5 rad/s^2 (UR5e joint 6: 28 N m on 1.3e-4 kg m^2), hence 1e6
+# (docs/simulator.md, "Implicit integrator and velocity limits", measures 1e4, 1e5 and 1e6).
+DEFAULT_VELOCITY_LIMIT_RATE = 1e6
+# Refinements of the velocity-limit damper's branches within an implicit step: a joint whose solved velocity
+# crosses its limit (pushed by the coupling to joints braked on theirs) joins the braked set and the step is
+# solved again (an active-set iteration; each costs one more Cholesky factorisation of D + h K).
+VELOCITY_LIMIT_REFINEMENTS = 1
 _STEPPERS = STEPPERS  # kept for callers of the old name
 
 
@@ -202,14 +207,18 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
                                            limit_damping_ratio))
     if damping is not None:
         slope = slope + damping
-    if velocity_limits:  # on the branch of the velocity predicted without the damper (integrators docstring)
-        predicted = jax.lax.stop_gradient(qd + h * jsl.cho_solve(factor, rhs))
-        side = physics.velocity_limit_side(predicted, robot.velocity_limit)
-        rhs = rhs + physics.velocity_limit_branch_torque(qd, robot.velocity_limit, effective_inertia,
-                                                         velocity_limit_rate, side)
-        slope = slope + physics.velocity_limit_slope(side, effective_inertia, velocity_limit_rate)
-    slope = jnp.broadcast_to(slope, qd.shape)
-    return jsl.cho_solve(jsl.cho_factor(D + jnp.diag(h * slope), lower=True), rhs)
+    solve = lambda k, f: jsl.cho_solve(jsl.cho_factor(D + jnp.diag(h * jnp.broadcast_to(k, qd.shape)), lower=True), f)
+    if velocity_limits:  # on the branches of the velocity predicted without the damper, then refined
+        vlim = robot.velocity_limit
+        branch = lambda side: (rhs + physics.velocity_limit_branch_torque(qd, vlim, effective_inertia,
+                                                                          velocity_limit_rate, side),
+                               slope + physics.velocity_limit_slope(side, effective_inertia, velocity_limit_rate))
+        side = jax.lax.stop_gradient(physics.velocity_limit_side(qd + h * jsl.cho_solve(factor, rhs), vlim))
+        for _ in range(VELOCITY_LIMIT_REFINEMENTS):
+            trial = solve(branch(side)[1], branch(side)[0])
+            side = jax.lax.stop_gradient(jnp.where(side != 0, side, physics.velocity_limit_side(qd + h * trial, vlim)))
+        rhs, slope = branch(side)
+    return solve(slope, rhs)
 
 
 # ---- the row form: one arm as n-tuples of 0-d arrays (vmapped, each a (B,) row) ------------------
@@ -240,16 +249,29 @@ def _accel_rows_value(structure, robot, qs, vs, taus, limit_frequency, limit_dam
     forces = tuple(r - b for r, b in zip(rhs, bias))
     factor, sides = L, None
     if h is not None:  # the velocity-implicit step: (D + h K) qdd = rhs - bias
-        if limits is not None:  # the damper's branch at the velocity predicted without it
+        def factor_for(sides_):
+            slope = _slope_rows(model, qs, vs, inertia, limit_frequency, limit_damping_ratio, damping,
+                                velocity_limit_rate, sides_)
+            shifted = tuple(tuple(_add_rows(D[i][j], h * slope[i]) if i == j and not _is_zero(slope[i]) else D[i][j]
+                                  for j in range(model.dof)) for i in range(model.dof))
+            return _fast.cholesky_factor(shifted)
+
+        def with_branches(sides_):
+            return tuple(f + x for f, x in zip(forces, _branch_rows(vs, limits, inertia, velocity_limit_rate, sides_)))
+
+        if limits is not None:  # the damper's branches: at the velocity predicted without it, then refined
+            # computed once: without the barrier XLA re-evaluates the kinematics in each solve's fusions
+            D, forces, inertia, L = jax.lax.optimization_barrier((D, forces, inertia, L))
             predicted = _fast.cholesky_solve_factored(L, forces)
             sides = tuple(jax.lax.stop_gradient(physics.velocity_limit_side(v + h * a, limit))
                           for v, a, limit in zip(vs, predicted, limits))
-            forces = tuple(f + x for f, x in zip(forces, _branch_rows(vs, limits, inertia, velocity_limit_rate, sides)))
-        slope = _slope_rows(model, qs, vs, inertia, limit_frequency, limit_damping_ratio, damping,
-                            velocity_limit_rate, sides)
-        shifted = tuple(tuple(_add_rows(D[i][j], h * slope[i]) if i == j and not _is_zero(slope[i]) else D[i][j]
-                              for j in range(model.dof)) for i in range(model.dof))
-        factor = _fast.cholesky_factor(shifted)
+            for _ in range(VELOCITY_LIMIT_REFINEMENTS):
+                trial = _fast.cholesky_solve_factored(factor_for(sides), with_branches(sides))
+                sides = tuple(jax.lax.stop_gradient(jnp.where(side != 0, side,
+                                                              physics.velocity_limit_side(v + h * a, limit)))
+                              for side, v, a, limit in zip(sides, vs, trial, limits))
+            forces = with_branches(sides)
+        factor = factor_for(sides)
     qdd = _fast.cholesky_solve_factored(factor, forces)
     return (qdd, L, factor, inertia, sides) if with_factor else qdd
 
