@@ -150,8 +150,9 @@ its inputs and outputs (train/seeds.py, `Program`); nothing is sent by hand.
 |---|---|---|
 | env keys, env states, observations, running returns (`n_envs` axis) | split over the devices | each device: its whole seeds |
 | actor, critic, log-std, Adam state, observation statistics, PRNG key | replicated (identical on every device) | split by seed |
-| rollout, GAE | each device its envs | each device its seeds |
-| PPO minibatches | shuffled over the whole batch, each minibatch split over the devices (`with_sharding_constraint`); the gradient, loss and statistics are all-reduced by the collectives `jit` inserts | each device its seeds; no communication |
+| rollout, GAE | each device its envs (the env step and autoreset per device, `shard_map`: no collective per step) | each device its seeds |
+| PPO minibatches | shuffled over the whole batch (`jit` all-gathers it once per update), each minibatch split over the devices (`with_sharding_constraint`); each device differentiates its chunk, and the mean of the flattened gradients is the one all-reduce per minibatch `jit` inserts | each device its seeds; no communication |
+| observation statistics, metrics | all-reduced once per update | each device its seeds |
 | held-out evaluation | replicated (every device the 200 targets) | split by seed |
 | jax.APG | the episodes' reset keys split; the gradient all-reduced | split by seed |
 

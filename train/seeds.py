@@ -26,10 +26,11 @@ explicit ``in_shardings`` / ``out_shardings`` partitions the same update (GSPMD)
 ``seeds`` a multiple of the device count the *seed* axis is split (each device trains whole
 seeds; no communication); otherwise the *env* axis of the env keys, states and observations is
 split and the networks, optimiser state, observation statistics and PRNG keys are replicated. The
-env rollout, GAE and each minibatch's forward and backward pass then run on each device's share of
-the envs and samples, and the collectives ``jit`` inserts (all-reduce of the gradient, the loss and
-the statistics; the gather of the shuffled batch) combine them, so an update computes what one
-device computes, to float rounding (tests/test_multiprocess.py). Process 0 writes the run folder;
+env rollout (each device stepping its own envs, ``_jax.per_device``), GAE and each minibatch's
+forward and backward pass then run on each device's share of the envs and samples, and the
+collectives ``jit`` inserts (one all-reduce of the flattened gradient per minibatch, of the
+statistics once per update; the gather of the shuffled batch) combine them, so an update computes
+what one device computes, to float rounding (tests/test_multiprocess.py). Process 0 writes the run folder;
 a checkpoint holds the whole (gathered) state, so it resumes on any device count that divides the
 batch.
 """
