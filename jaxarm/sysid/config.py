@@ -348,12 +348,14 @@ def check_enough_rows(what, samples, dof, parameters):
 #: Largest estimated peak memory of a run [bytes] (``run_memory_estimate``); above it the run is
 #: refused up front with the estimate.
 REGRESSOR_BYTES_LIMIT = 8 * 2**30
-#: Peak resident memory of a least-squares run per byte of its training regressor, measured with
-#: ``/usr/bin/time -v jaxarm-sysid`` on rrpr CSV logs (docs/errors.md, "Limits on work"): the
-#: regressor, its base columns, the least-squares fit's copies of them.
-PEAK_FACTOR = 3.0
-#: What a run holds besides the regressors [bytes]: the interpreter, JAX and the compiled code.
-BASE_BYTES = 2**30
+#: Peak resident memory of a least-squares run per byte of its training regressor, from
+#: ``/usr/bin/time -v jaxarm-sysid`` on rrpr CSV logs (docs/errors.md, "Limits on work"; 3.6 there,
+#: rounded down since ``BASE_BYTES`` is rounded up): the regressor, its base columns and the
+#: least-squares fit's weighted, scaled and factored copies of them.
+PEAK_FACTOR = 3.5
+#: What a run holds besides the regressors [bytes]: the interpreter, JAX, the compiled code and
+#: the plots (0.55-0.66 GiB measured on small logs).
+BASE_BYTES = 3 * 2**28
 
 
 def regressor_bytes(samples, dof) -> int:
