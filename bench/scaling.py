@@ -98,7 +98,7 @@ def run(n_proc: int, cores, threads_flags: str, **job) -> dict:
 
 
 GUIDE = """\
-## Seeds in one program
+## Training seeds in one program
 
 `jaxarm-train CONFIG seeds=8` (jax.PPO, jax.APG) trains seeds `seed … seed+7` as one vmapped
 program (train/seeds.py, PureJaxRL's recipe): one compile, one update call for all seeds. Seed K
@@ -225,6 +225,13 @@ on a quiet machine before quoting them.
 
 Speed-up: **{speedup:.2f}x** (goal >= 1.7x{'' if speedup >= 1.7 else ': not reached in this contended run'}).
 
+An update of the split program runs about 25 collectives between the processes (one all-reduce of
+the flattened gradient per minibatch, 16 here; the all-gather of the shuffled batch; the statistics),
+so its speed-up rests on their latency. A gloo all-reduce of 1000 floats between two processes on
+this machine took 4-6 ms at load ~9 (measured separately, same session): ~0.1 s per update, more
+than the one-process update itself. On a quiet machine (or between hosts on a fast network) that
+latency is tens of microseconds and the env rollout, which needs no communication, dominates.
+
 ## Seeds in one program
 
 | | env steps / s (all seeds) | update [s] | compile [s] |
@@ -233,7 +240,10 @@ Speed-up: **{speedup:.2f}x** (goal >= 1.7x{'' if speedup >= 1.7 else ': not reac
 | {r['seeds']} seeds, one vmap | {sn['env_steps_per_s']:,.0f} | {sn['update_s']:.3f} | {sn['compile_s']:.1f} |
 
 {r['seeds']} seeds take **{ratio:.2f}x** the wall time of one (goal < 3x{'' if ratio < 3 else ': not reached in this contended run'}),
-one process using every core, no thread limits.
+one process using every core, no thread limits. A vmap over seeds is cheaper than the seeds one
+after another only where one seed leaves the hardware idle (a GPU, or a batch too small for the cores);
+here one seed of {r['n_envs']} envs already keeps both (contended) cores busy, so {r['seeds']} seeds
+cost about {r['seeds']} times one, and what the vmap saves is the {r['seeds'] - 1} extra compiles and processes.
 
 {GUIDE}"""
 
