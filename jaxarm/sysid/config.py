@@ -349,10 +349,10 @@ def check_enough_rows(what, samples, dof, parameters):
 #: refused up front with the estimate.
 REGRESSOR_BYTES_LIMIT = 8 * 2**30
 #: Peak resident memory of a least-squares run per byte of its training regressor, from
-#: ``/usr/bin/time -v jaxarm-sysid`` on rrpr CSV logs (docs/errors.md, "Limits on work"; 3.6 there,
-#: rounded down since ``BASE_BYTES`` is rounded up): the regressor, its base columns and the
+#: ``/usr/bin/time -v jaxarm-sysid`` on rrpr CSV logs (docs/errors.md, "Limits on work": 3.6 at
+#: 2e5 samples, up to 4.5 at 1e6), rounded to cover both: the regressor, its base columns and the
 #: least-squares fit's weighted, scaled and factored copies of them.
-PEAK_FACTOR = 3.5
+PEAK_FACTOR = 4.0
 #: What a run holds besides the regressors [bytes]: the interpreter, JAX, the compiled code and
 #: the plots (0.55-0.66 GiB measured on small logs).
 BASE_BYTES = 3 * 2**28
