@@ -39,6 +39,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxarm.errors import ArgumentError
+
 __all__ = ["INTEGRATORS", "IMPLICIT_INTEGRATORS", "STEPPERS", "semi_implicit_euler", "rk4", "implicitfast",
            "StiffLimitWarning", "check_dt",
            "limit_step_amplification", "warn_if_limits_unstable"]
@@ -115,17 +117,17 @@ def check_dt(caller: str, dt) -> None:
         value = np.asarray(None)
     if (not (np.issubdtype(value.dtype, np.integer) or np.issubdtype(value.dtype, np.floating))
             or value.size == 0 or not (np.all(np.isfinite(value)) and np.all(value > 0))):
-        raise ValueError(f"{caller}: dt={reprlib.repr(dt)}; expected a finite step length > 0 [s]")
+        raise ArgumentError(f"{caller}: dt={reprlib.repr(dt)}; expected a finite step length > 0 [s]")
 
 
 def check_options(caller: str, integrator, substeps, velocity_limits=None) -> None:
     """Host-side validation of the static integrator options, naming the caller."""
     if integrator not in STEPPERS:
-        raise ValueError(f"{caller}: integrator={integrator!r}; expected one of {list(INTEGRATORS)}")
+        raise ArgumentError(f"{caller}: integrator={integrator!r}; expected one of {list(INTEGRATORS)}")
     if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
-        raise ValueError(f"{caller}: substeps={substeps!r}; expected a positive int")
+        raise ArgumentError(f"{caller}: substeps={substeps!r}; expected a positive int")
     if velocity_limits not in (None, True, False):
-        raise ValueError(f"{caller}: velocity_limits={velocity_limits!r}; expected None (on under an implicit "
+        raise ArgumentError(f"{caller}: velocity_limits={velocity_limits!r}; expected None (on under an implicit "
                          "integrator, off otherwise), True or False")
 
 

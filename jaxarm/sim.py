@@ -52,6 +52,7 @@ import jax.scipy.linalg as jsl
 
 from jaxarm import _fast, physics
 from jaxarm._shapes import check_joint_vectors
+from jaxarm.errors import ArgumentError
 from jaxarm.dynamics import bias_force, gravity_vector, mass_matrix, require_nonsingular
 from jaxarm.integrators import (IMPLICIT_INTEGRATORS, INTEGRATORS, STEPPERS, StiffLimitWarning, check_dt,
                                 check_options, integrate, limit_step_amplification, velocity_limits_on,
@@ -106,10 +107,10 @@ def init_state(robot: Robot, q: jax.Array, qd: jax.Array | None = None, t: float
     """A state at ``q`` (and ``qd``, default zero) at time ``t``."""
     q = jnp.asarray(q, dtype=robot.mass.dtype)
     if q.shape[-1:] != (robot.dof,):
-        raise ValueError(f"init_state: q has shape {q.shape}; expected (..., {robot.dof}) for robot {robot.name!r}")
+        raise ArgumentError(f"init_state: q has shape {q.shape}; expected (..., {robot.dof}) for robot {robot.name!r}")
     qd = jnp.zeros_like(q) if qd is None else jnp.asarray(qd, dtype=q.dtype)
     if qd.shape != q.shape:
-        raise ValueError(f"init_state: qd has shape {qd.shape}; expected {q.shape} like q")
+        raise ArgumentError(f"init_state: qd has shape {qd.shape}; expected {q.shape} like q")
     batch = q.shape[:-1]
     return SimState(q=q, qd=qd, t=jnp.full(batch, t, dtype=q.dtype), diverged=jnp.zeros(batch, dtype=bool))
 
@@ -141,9 +142,9 @@ def acceleration(robot: Robot, q: jax.Array, qd: jax.Array, tau: jax.Array, *,
 
 def _check_dynamics(caller, dynamics, structure):
     if dynamics not in DYNAMICS:
-        raise ValueError(f"{caller}: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
+        raise ArgumentError(f"{caller}: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
     if structure is not None and dynamics != "fast":
-        raise ValueError(f"{caller}: structure= is used only by dynamics='fast'; got dynamics={dynamics!r}")
+        raise ArgumentError(f"{caller}: structure= is used only by dynamics='fast'; got dynamics={dynamics!r}")
     if structure is not None and not isinstance(structure, RobotStructure):
         raise TypeError(f"{caller}: structure={structure!r}; expected a jaxarm.RobotStructure or None")
 
@@ -533,7 +534,7 @@ def _float_input(caller, name, x, robot):
     dtype = getattr(x, "dtype", None)
     if dtype is not None and jnp.issubdtype(dtype, jnp.floating):
         if jnp.dtype(dtype).itemsize < 4:
-            raise ValueError(f"{caller}: {name} has dtype {jnp.dtype(dtype).name}; expected float32 or float64")
+            raise ArgumentError(f"{caller}: {name} has dtype {jnp.dtype(dtype).name}; expected float32 or float64")
         return x
     return jnp.asarray(x, dtype=robot.mass.dtype)
 
@@ -558,7 +559,7 @@ def rollout(robot: Robot, state: SimState, taus: jax.Array, dt: float, **step_op
     check_dt("rollout", dt)
     taus = _float_input("rollout", "taus", taus, robot)
     if jnp.ndim(taus) != 2 or jnp.shape(taus)[1] != robot.dof:
-        raise ValueError(f"rollout: taus has shape {jnp.shape(taus)}; expected (T, {robot.dof}), one row of "
+        raise ArgumentError(f"rollout: taus has shape {jnp.shape(taus)}; expected (T, {robot.dof}), one row of "
                          f"efforts per step for robot {robot.name!r} (use jax.vmap or batched_rollout for a batch)")
 
     def body(s, tau):
@@ -603,7 +604,7 @@ def batched_rollout(robot: Robot, states: SimState, taus: jax.Array, dt: float, 
 
     check_dt("batched_rollout", dt)
     if dynamics not in DYNAMICS:
-        raise ValueError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
+        raise ArgumentError(f"batched_rollout: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
     warn_if_limits_unstable("batched_rollout", robot, integrator, dt, substeps, limit_frequency,
                             limit_damping_ratio)
     options = dict(integrator=integrator, substeps=substeps, limit_frequency=limit_frequency,
@@ -659,5 +660,5 @@ def rollout_closed_loop(robot: Robot, state: SimState, controller, references, p
     if steps is None:
         return jax.lax.scan(body, state, references)
     if not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"rollout_closed_loop: steps={steps!r}; expected a positive int or None")
+        raise ArgumentError(f"rollout_closed_loop: steps={steps!r}; expected a positive int or None")
     return jax.lax.scan(lambda s, _: body(s, references), state, None, length=steps)

@@ -43,6 +43,7 @@ import numpy as np
 
 from jaxarm import _packing, sim
 from jaxarm.dynamics import require_nonsingular
+from jaxarm.errors import ArgumentError
 from jaxarm.integrators import (check_dt, check_options, velocity_limits_on, warn_if_limits_unstable,
                                 warn_if_velocity_limits_unstable)
 from jaxarm.robot import Robot
@@ -82,13 +83,13 @@ class Simulator:
         if dt is not None:
             check_dt(_caller, dt)
         if dynamics not in DYNAMICS:
-            raise ValueError(f"{_caller}: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
+            raise ArgumentError(f"{_caller}: dynamics={dynamics!r}; expected one of {list(DYNAMICS)}")
         if not isinstance(robot, Robot):
             raise TypeError(f"{_caller}: robot={type(robot).__name__}; expected a jaxarm.Robot")
         require_nonsingular(robot)
         self.specialised = bool(specialise) and dynamics == "fast"
         if self.specialised and _robot_axis is not None:
-            raise ValueError(f"{_caller}: build the Simulator from one robot (no robot axis); pass per-arm "
+            raise ArgumentError(f"{_caller}: build the Simulator from one robot (no robot axis); pass per-arm "
                              "robots to rollout(..., robot_axis=0)")
         self.structure = (RobotStructure.of(robot, exclude=exclude) if self.specialised
                           else RobotStructure.generic(robot, robot_axis=_robot_axis))
@@ -154,7 +155,7 @@ class Simulator:
             ``jax.vmap(jaxarm.rollout, in_axes=(robot_axis, 0, 1))`` (tested).
         """
         if robot_axis not in (None, 0):
-            raise ValueError(f"{_caller}: robot_axis={robot_axis!r}; expected None or 0")
+            raise ArgumentError(f"{_caller}: robot_axis={robot_axis!r}; expected None or 0")
         taus = sim._float_input(_caller, "taus", taus, robot)
         dt = self._checked_call(states, taus, dt, _one_step, _caller)
         self.check(robot, robot_axis, _caller)
@@ -177,16 +178,16 @@ class Simulator:
         returns the dt to use."""
         n = self.structure.dof
         if states.q.ndim != 2 or states.q.shape[1] != n:
-            raise ValueError(f"{caller}: states.q has shape {states.q.shape}; expected (B, {n})")
+            raise ArgumentError(f"{caller}: states.q has shape {states.q.shape}; expected (B, {n})")
         batch = states.q.shape[0]
         if one_step and taus.shape != (batch, n):
-            raise ValueError(f"{caller}: tau has shape {taus.shape}; expected ({batch}, {n})")
+            raise ArgumentError(f"{caller}: tau has shape {taus.shape}; expected ({batch}, {n})")
         if not one_step and (taus.ndim != 3 or taus.shape[1:] != (batch, n)):
-            raise ValueError(f"{caller}: taus has shape {taus.shape}; expected (T, {batch}, {n})")
+            raise ArgumentError(f"{caller}: taus has shape {taus.shape}; expected (T, {batch}, {n})")
         if dt is None:
             dt = self.dt
             if dt is None:
-                raise ValueError(f"{caller}: dt is None; pass dt= here or to the Simulator")
+                raise ArgumentError(f"{caller}: dt is None; pass dt= here or to the Simulator")
         else:  # the Simulator's own dt was checked when it was built
             check_dt(caller, dt)
         return dt
@@ -210,7 +211,7 @@ class Simulator:
         cost of a small program is mostly its argument buffers (docs/simulator.md, "Latency").
         """
         if tau.ndim != 2:
-            raise ValueError(f"Simulator.step: tau has shape {tau.shape}; expected (B, {self.structure.dof})")
+            raise ArgumentError(f"Simulator.step: tau has shape {tau.shape}; expected (B, {self.structure.dof})")
         # The robot itself is checked for tracers when it is packed (a cached one was concrete).
         if robot_axis is None and self.specialised and not _any_tracer(states.q, states.qd, states.t,
                                                                           states.diverged, tau, dt):
