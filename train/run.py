@@ -498,11 +498,12 @@ def write_gif(run_dir: Path, config: dict, episodes: int = 2, model_name: str | 
     with optional_dependency("rl", "jaxarm.train's policy GIF"):
         import imageio.v2 as imageio
 
+    from jaxarm.envs import GOAL_ENV_IDS
     from jaxarm.envs.sb3 import ENV_CLASSES
     from jaxarm.train.evaluate import HELD_OUT_SEED
 
     policy = load_policy(run_dir, config, model_name)
-    goal = config["env_id"] == "jaxarm/ReachGoal-v0"
+    goal = config["env_id"] in GOAL_ENV_IDS
     env = ENV_CLASSES[config["env_id"]](render_mode="rgb_array", **config["env_kwargs"])
     frames = []
     for ep in range(episodes):
