@@ -350,7 +350,7 @@ def check_enough_rows(what, samples, dof, parameters):
 REGRESSOR_BYTES_LIMIT = 8 * 2**30
 #: Peak resident memory of a least-squares run per byte of its training regressor, from
 #: ``/usr/bin/time -v jaxarm-sysid`` on rrpr CSV logs (docs/errors.md, "Limits on work": 3.6 at
-#: 2e5 samples, up to 4.5 at 1e6), rounded to cover both: the regressor, its base columns and the
+#: 2e5 samples, 3.9 at 1e6), rounded up to cover both: the regressor, its base columns and the
 #: least-squares fit's weighted, scaled and factored copies of them.
 PEAK_FACTOR = 4.0
 #: What a run holds besides the regressors [bytes]: the interpreter, JAX, the compiled code and
