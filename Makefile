@@ -48,7 +48,7 @@ demo: $(RL)
 # `make test` byte-compiles this checkout's own code too (the editable install imports it from here),
 # each run: Python recompiles a file edited since from its timestamp, and unchanged files cost nothing.
 test: $(STAMP)
-	$(BIN)/python -m compileall -q -j 2 jaxarm envs train tests scripts > /dev/null || true
+	$(BIN)/python -m compileall -q -j 2 jaxarm envs train deploy tests scripts > /dev/null || true
 	$(BIN)/python -m pytest -n 2 --dist loadscope --no-loadscope-reorder -q
 
 # The checks `make test` makes once, repeated on more models, integrators and solvers, and the long
