@@ -233,8 +233,10 @@ def step_dt_nan():
 def step_float16_q():
     import jax.numpy as jnp
 
-    _step(1e-3, q=jnp.asarray([0.1, 0.2, 0.3, 0.1], dtype=jnp.float16))
-    return "silent", "stepped in float16"
+    out = _step(1e-3, q=jnp.asarray([0.1, 0.2, 0.3, 0.1], dtype=jnp.float16))
+    if out.q.dtype == jnp.float16:
+        return "silent", "stepped in float16"
+    return "correct-result", f"init_state converts q to the robot's {out.q.dtype}"
 
 
 @probe("physics")
