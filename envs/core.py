@@ -75,7 +75,7 @@ import numpy as np
 from jaxarm import controllers, sim
 from jaxarm.joint_ranges import joint_ranges
 from jaxarm.kinematics import end_effector_position, joint_placements
-from jaxarm.errors import short_repr
+from jaxarm.errors import ArgumentError, short_repr
 from jaxarm.robot import Robot
 from jaxarm.structure import RobotStructure
 
@@ -176,9 +176,9 @@ def _range(name: str, value: Any) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}={short_repr(value)}; expected [low, high] with 0 < low <= high") from None
+        raise ArgumentError(f"{name}={short_repr(value)}; expected [low, high] with 0 < low <= high") from None
     if arr.shape != (2,) or not np.all(np.isfinite(arr)) or arr[0] <= 0 or arr[1] < arr[0]:
-        raise ValueError(f"{name}={short_repr(value)}; expected [low, high] with 0 < low <= high")
+        raise ArgumentError(f"{name}={short_repr(value)}; expected [low, high] with 0 < low <= high")
     return arr
 
 
@@ -186,15 +186,15 @@ def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}={short_repr(value)}; expected a number") from None
+        raise ArgumentError(f"{name}={short_repr(value)}; expected a number") from None
     if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ValueError(f"{name}={short_repr(value)}; expected a finite number {'>= 0' if allow_zero else '> 0'}")
+        raise ArgumentError(f"{name}={short_repr(value)}; expected a finite number {'>= 0' if allow_zero else '> 0'}")
     return v
 
 
 def _count(name: str, value: Any, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name}={short_repr(value)}; expected a positive int{what}")
+        raise ArgumentError(f"{name}={short_repr(value)}; expected a positive int{what}")
     return int(value)
 
 
@@ -237,26 +237,26 @@ def make_params(robot: Robot, *, distance_weight: float = 1.0, action_weight: fl
     if not isinstance(robot, Robot):
         raise TypeError(f"robot must be a jaxarm.Robot; got {type(robot).__name__}")
     if not _hashable_in(action_mode, ACTION_MODES):
-        raise ValueError(f"action_mode={short_repr(action_mode)}; expected one of {list(ACTION_MODES)}")
+        raise ArgumentError(f"action_mode={short_repr(action_mode)}; expected one of {list(ACTION_MODES)}")
     if not _hashable_in(integrator, sim.INTEGRATORS):
-        raise ValueError(f"integrator={short_repr(integrator)}; expected one of {list(sim.INTEGRATORS)}")
+        raise ArgumentError(f"integrator={short_repr(integrator)}; expected one of {list(sim.INTEGRATORS)}")
     horizon = _count("horizon", horizon, " (steps per episode)")
     substeps = _count("substeps", substeps, " (physics steps per control step)")
     for name, value in (("divergence_penalty", divergence_penalty), ("pd_implicit_damping", pd_implicit_damping)):
         if not isinstance(value, (bool, np.bool_)):
-            raise ValueError(f"{name}={short_repr(value)}; expected True or False")
+            raise ArgumentError(f"{name}={short_repr(value)}; expected True or False")
     if velocity_limits is not None and not isinstance(velocity_limits, (bool, np.bool_)):
-        raise ValueError(f"velocity_limits={short_repr(velocity_limits)}; expected None (the simulator's default "
+        raise ArgumentError(f"velocity_limits={short_repr(velocity_limits)}; expected None (the simulator's default "
                          "for the integrator), True or False")
     if action_mode == "torque" and not np.all(np.isfinite(np.asarray(robot.effort_limit))):
-        raise ValueError(
+        raise ArgumentError(
             f"action_mode='torque' scales actions to effort limits, but robot {robot.name!r} has "
             f"effort_limit={short_repr(np.asarray(robot.effort_limit))}; give finite limits or use action_mode='pd'"
         )
     if dynamics is None:
         dynamics = "fast"
     if not _hashable_in(dynamics, sim.DYNAMICS):
-        raise ValueError(f"dynamics={short_repr(dynamics)}; expected one of {list(sim.DYNAMICS)} or None")
+        raise ArgumentError(f"dynamics={short_repr(dynamics)}; expected one of {list(sim.DYNAMICS)} or None")
     dtype = robot.mass.dtype
     f = lambda v: jnp.asarray(v, dtype=dtype)
     obs_low, obs_high = observation_bounds(robot)

@@ -87,7 +87,7 @@ def env_defaults(env_id: str) -> dict[str, Any]:
     table = {"jaxarm/Reach-v0": ENV_KWARGS, "jaxarm/ReachGoal-v0": GOAL_CORE_KWARGS,
              "jaxarm/Reach-v1": ENV_KWARGS_V1, "jaxarm/ReachGoal-v1": GOAL_CORE_KWARGS_V1}
     if not isinstance(name, str) or name not in table:
-        raise ValueError(f"env_id={short_repr(env_id)}; expected one of {sorted(table)}")
+        raise ArgumentError(f"env_id={short_repr(env_id)}; expected one of {sorted(table)}")
     return dict(table[name])
 
 
@@ -137,11 +137,11 @@ def check_action(action, n: int, env_name: str) -> np.ndarray:
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{env_name}.step: action={short_repr(action)} is not numeric; expected shape ({n},)") from None
+        raise ArgumentError(f"{env_name}.step: action={short_repr(action)} is not numeric; expected shape ({n},)") from None
     if a.shape != (n,):
-        raise ValueError(f"{env_name}.step: action has shape {a.shape}; expected ({n},)")
+        raise ArgumentError(f"{env_name}.step: action has shape {a.shape}; expected ({n},)")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{env_name}.step: action={a.tolist()} contains NaN or inf; expected finite values in [-1, 1]")
+        raise ArgumentError(f"{env_name}.step: action={a.tolist()} contains NaN or inf; expected finite values in [-1, 1]")
     return a
 
 
@@ -215,7 +215,7 @@ class ReachEnv(gym.Env):
                                "has none (DISPLAY and WAYLAND_DISPLAY are unset); use render_mode='rgb_array' "
                                "and save the frames (env.render() returns them)")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"{name}: render_mode={short_repr(render_mode)}; expected None or one of "
+            raise ArgumentError(f"{name}: render_mode={short_repr(render_mode)}; expected None or one of "
                              f"{self.metadata['render_modes']}")
         self.render_mode = render_mode
         modes = ["rgb_array", "human"] if display_available() else ["rgb_array"]
@@ -345,7 +345,7 @@ class ReachGoalEnv(ReachEnv):
     def __init__(self, robot: str | Path | Robot = "rrpr", render_mode: str | None = None, **kwargs):
         reward_type = kwargs.pop("reward_type", "dense")
         if not isinstance(reward_type, str) or reward_type not in ("dense", "sparse"):
-            raise ValueError(f"{type(self).__name__}: reward_type={short_repr(reward_type)}; expected 'dense' or 'sparse'")
+            raise ArgumentError(f"{type(self).__name__}: reward_type={short_repr(reward_type)}; expected 'dense' or 'sparse'")
         self.reward_type = reward_type
         super().__init__(robot, render_mode, **kwargs)
         self._distance_weight = float(self.params.distance_weight)
@@ -419,7 +419,7 @@ class ReachGoalEnv(ReachEnv):
                 cost = np.array([i["action_cost"] for i in np.ravel(np.asarray(info, dtype=object))],
                                 dtype=np.float64).reshape(shape)
         except (KeyError, TypeError) as err:
-            raise ValueError(
+            raise ArgumentError(
                 "ReachGoalEnv.compute_reward: action_weight > 0 needs info['action_cost'] for every goal "
                 "(use HerReplayBuffer(copy_info_dict=True) or action_weight=0)"
             ) from err

@@ -24,7 +24,7 @@ with optional_dependency("rl", "jaxarm.envs.sb3 (the stable-baselines3 VecEnv)")
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from jaxarm.envs import core
-from jaxarm.errors import short_repr
+from jaxarm.errors import ArgumentError, short_repr
 from jaxarm.envs.reach import ReachEnv, ReachEnvV1, ReachGoalEnv, ReachGoalEnvV1
 from jaxarm.envs.vector import JaxBatch, seeds_for
 
@@ -49,7 +49,7 @@ class JaxVecEnv(VecEnv):
 
     def __init__(self, num_envs: int, env_id: str = "jaxarm/Reach-v0", render_mode: str | None = None, **env_kwargs):
         if not isinstance(env_id, str) or env_id not in ENV_CLASSES:
-            raise ValueError(f"JaxVecEnv: env_id={short_repr(env_id)}; expected one of {list(ENV_CLASSES)}")
+            raise ArgumentError(f"JaxVecEnv: env_id={short_repr(env_id)}; expected one of {list(ENV_CLASSES)}")
         import gymnasium
 
         from jaxarm.envs import register_envs

@@ -38,6 +38,7 @@ with optional_dependency("envs", "jaxarm.envs.vector"):
 
 from jaxarm import sim
 from jaxarm.envs import core
+from jaxarm.errors import ArgumentError
 from jaxarm.envs.reach import ReachEnv, ReachEnvV1, ReachGoalEnv, ReachGoalEnvV1
 from jaxarm.robot import Robot
 
@@ -77,7 +78,7 @@ class JaxBatch:
 
     def __init__(self, num_envs: int, params: core.EnvParams):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs={num_envs!r}; expected a positive int")
+            raise ArgumentError(f"num_envs={num_envs!r}; expected a positive int")
         self.num_envs = int(num_envs)
         self.params = params
         self.obs_size = core.observation_size(params.robot)
@@ -112,12 +113,12 @@ class JaxBatch:
         try:
             a = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"{name}.step: actions are not numeric; expected shape ({self.num_envs}, {n})") from None
+            raise ArgumentError(f"{name}.step: actions are not numeric; expected shape ({self.num_envs}, {n})") from None
         if a.shape != (self.num_envs, n):
-            raise ValueError(f"{name}.step: actions have shape {a.shape}; expected ({self.num_envs}, {n})")
+            raise ArgumentError(f"{name}.step: actions have shape {a.shape}; expected ({self.num_envs}, {n})")
         if not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1)).tolist()
-            raise ValueError(f"{name}.step: actions of envs {bad} contain NaN or inf; expected finite values in [-1, 1]")
+            raise ArgumentError(f"{name}.step: actions of envs {bad} contain NaN or inf; expected finite values in [-1, 1]")
         return a
 
 
@@ -129,7 +130,7 @@ def seeds_for(seed, num_envs: int, rng: np.random.Generator) -> list[int]:
         return [int(seed) + i for i in range(num_envs)]
     seeds = list(seed)
     if len(seeds) != num_envs:
-        raise ValueError(f"seed has {len(seeds)} entries; expected {num_envs} (one per env) or an int")
+        raise ArgumentError(f"seed has {len(seeds)} entries; expected {num_envs} (one per env) or an int")
     return [int(s) if s is not None else int(rng.integers(2**31 - 1)) for s in seeds]
 
 
