@@ -7,7 +7,7 @@ env_id: jaxarm/Reach-v1
 env_kwargs: {robot: panda, action_mode: torque, horizon: 100}
 algo: jax.PPO
 n_envs: 1024
-total_timesteps: 8192000
+total_timesteps: 16384000   # 8.2 M reached 88 %; 16.4 M: 97.5 % held-out, first >= 95 % at 14.3 M (docs/envs.md)
 seed: 0
 algo_kwargs:
   n_steps: 25
