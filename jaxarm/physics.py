@@ -48,6 +48,15 @@ def may_touch_limit(q_lower, q_upper) -> bool:
     return not (_is(q_lower, -math.inf) and _is(q_upper, math.inf))
 
 
+def _past_limits(q, q_lower, q_upper):
+    """(above, below) bool masks of ``q`` past its limits; a limit that is the Python number +-inf
+    (a folded structure's) gives a constant False, no comparison."""
+    false = jnp.zeros_like(q, dtype=bool)
+    above = false if _is(q_upper, math.inf) else q > q_upper
+    below = false if _is(q_lower, -math.inf) else q < q_lower
+    return above, below
+
+
 def limit_torque(q, qd, q_lower, q_upper, effective_inertia, frequency, damping_ratio):
     """One-sided spring-damper acting only while a joint is past a limit [N m | N].
 
@@ -66,12 +75,9 @@ def limit_torque(q, qd, q_lower, q_upper, effective_inertia, frequency, damping_
     """
     if not may_touch_limit(q_lower, q_upper):
         return 0.0
-    no_lower, no_upper = _is(q_lower, -math.inf), _is(q_upper, math.inf)
-    false = jnp.zeros_like(q, dtype=bool)
-    above = false if no_upper else q > q_upper
-    below = false if no_lower else q < q_lower
-    past_upper = 0.0 if no_upper else q - q_upper
-    past_lower = 0.0 if no_lower else q - q_lower
+    above, below = _past_limits(q, q_lower, q_upper)
+    past_upper = 0.0 if _is(q_upper, math.inf) else q - q_upper
+    past_lower = 0.0 if _is(q_lower, -math.inf) else q - q_lower
     penetration = jnp.where(above, past_upper, jnp.where(below, past_lower, 0.0))
     contact = effective_inertia * (frequency**2 * penetration + 2.0 * damping_ratio * frequency * qd)
     return -jnp.where(above | below, contact, 0.0)
@@ -86,9 +92,7 @@ def limit_damping_slope(q, q_lower, q_upper, effective_inertia, frequency, dampi
     """
     if not may_touch_limit(q_lower, q_upper):
         return 0.0
-    false = jnp.zeros_like(q, dtype=bool)
-    above = false if _is(q_upper, math.inf) else q > q_upper
-    below = false if _is(q_lower, -math.inf) else q < q_lower
+    above, below = _past_limits(q, q_lower, q_upper)
     return jnp.where(above | below, effective_inertia * (2.0 * damping_ratio * frequency), 0.0)
 
 
