@@ -216,7 +216,8 @@ def _reference_acceleration(robot, q, qd, tau, limit_frequency, limit_damping_ra
                                slope + physics.velocity_limit_slope(side, effective_inertia, velocity_limit_rate))
         side = jax.lax.stop_gradient(physics.velocity_limit_side(qd + h * jsl.cho_solve(factor, rhs), vlim))
         for _ in range(VELOCITY_LIMIT_REFINEMENTS):
-            trial = solve(branch(side)[1], branch(side)[0])
+            branch_rhs, branch_slope = branch(side)
+            trial = solve(branch_slope, branch_rhs)
             side = jax.lax.stop_gradient(jnp.where(side != 0, side, physics.velocity_limit_side(qd + h * trial, vlim)))
         rhs, slope = branch(side)
     return solve(slope, rhs)
